@@ -1,0 +1,62 @@
+"""Collocated partial feedback linearization (paper eqs. 17-22) from MuJoCo's M and h.
+
+Split the dofs into actuated a (the joints q_1..q_{N-1}) and unactuated u (the root's x, y, yaw).
+With M qacc + h = B tau (h = qfrc_bias - tau_f: Coriolis, centrifugal and friction), eq. (18) gives
+qacc_u = -M_uu^{-1} (h_u + M_ua qacc_a) (eq. 19), and the input (eq. 21)
+
+    tau = (M_aa - M_au M_uu^{-1} M_ua) vartheta + h_a - M_au M_uu^{-1} h_u
+
+makes qacc_a = vartheta exactly (eq. 22a). Collocated PFL does not depend on how the unactuated
+coordinates are chosen, so MuJoCo's root coordinates give the same tau as the paper's (theta_bar, p).
+The heading theta_bar = w . q is linear in the coordinates, hence (eq. 23b)
+
+    theta_bar'' = f_N + beta . vartheta,  f_N = -w_u^T M_uu^{-1} h_u,  beta = w_a - M_au M_uu^{-1} w_u.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+__all__ = ["PFLTerms", "pfl_terms"]
+
+
+@dataclass(frozen=True, eq=False)
+class PFLTerms:
+    """The partially feedback linearized model (eqs. 21-23) at one state.
+
+    Attributes:
+        schur: M_aa - M_au M_uu^{-1} M_ua, (N-1, N-1) (eq. 21).
+        offset: h_a - M_au M_uu^{-1} h_u, (N-1,) (eq. 21).
+        f_n: f_N, drift of the heading acceleration (eq. 22b) [rad/s^2].
+        beta: beta_i, (N-1,), input gains of the heading acceleration (eq. 22b) [-].
+    """
+
+    schur: np.ndarray
+    offset: np.ndarray
+    f_n: float
+    beta: np.ndarray
+
+    def torque(self, vartheta: np.ndarray) -> np.ndarray:
+        """Joint torques (eq. 21) that give qacc_a = vartheta (eq. 22a)."""
+        return self.schur @ vartheta + self.offset
+
+
+def pfl_terms(dynamics) -> PFLTerms:
+    """PFL terms (eqs. 19-23) from a ``snake_mj.Dynamics`` (M, h, index sets, heading weights)."""
+    a, u = dynamics.actuated, dynamics.unactuated
+    M, h, w = dynamics.mass_matrix, dynamics.bias, dynamics.heading_weights
+    M_uu = M[np.ix_(u, u)]
+    M_au = M[np.ix_(a, u)]
+    chol = cho_factor(M_uu)
+    # M_uu^{-1} [M_ua | h_u | w_u] in one solve
+    sol = cho_solve(chol, np.column_stack([M_au.T, h[u], w[u]]))
+    n_a = a.size
+    inv_ua, inv_h, inv_w = sol[:, :n_a], sol[:, n_a], sol[:, n_a + 1]
+    schur = M[np.ix_(a, a)] - M_au @ inv_ua
+    offset = h[a] - M_au @ inv_h
+    f_n = -float(w[u] @ inv_h)
+    beta = w[a] - M_au @ inv_w
+    return PFLTerms(schur=schur, offset=offset, f_n=f_n, beta=beta)

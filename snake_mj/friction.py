@@ -1,0 +1,150 @@
+"""Ground friction on each link (paper eqs. 10-16), applied to MuJoCo as ``xfrc_applied``.
+
+For link i with absolute angle theta_i and CM velocity v_i (world frame), the link-frame velocity is
+(v_t, v_n) = R(theta_i)^T v_i (eq. 14). The friction force in the link frame resists motion
+(the paper prints eqs. 12-13 without the minus sign; see ``shared/CONVENTIONS.md``)::
+
+    f_t = -c_t v_t - m g mu_t sgn_s(v_t)          (eqs. 11-13)
+    f_n = -c_n v_n - m g mu_n sgn_s(v_n)
+
+with the smooth sign sgn_s(v) = tanh(v / v_s), v_s = ``SnakeParams.coulomb_smoothing``: it is odd,
+C-infinity, within 1 % of sgn(v) for |v| > 2.65 v_s, and lets a fixed-step integrator keep its order
+(a discontinuous sign would not). The world force is F_i = R(theta_i) f (eq. 15) and acts at the link CM,
+which is where MuJoCo applies ``xfrc_applied``; its generalized force is tau_f = sum_i J_i^T F_i (eq. 16).
+
+Accuracy: a force computed once and held over an RK4 step makes the scheme first order. The reference
+path therefore evaluates the friction at every integrator stage: ``StageFriction`` is called by MuJoCo's
+control callback, which ``mj_forward`` runs after the velocity stage, i.e. 4 times per RK4 step, and it
+*overwrites* the links' rows of ``xfrc_applied`` each time (never accumulates). MuJoCo's callbacks are
+process-global; ``stage_friction`` installs one dispatcher and routes each call to the friction of the
+MjData being stepped, so several simulations may share a process (not a thread: one loop per thread).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+
+import mujoco
+import numpy as np
+
+from snake_mj.model import SnakeIndex
+from snake_mj.params import SnakeParams
+
+__all__ = ["LinkFriction", "link_kinematics", "smooth_sign", "stage_friction"]
+
+
+def smooth_sign(v: np.ndarray, scale: float) -> np.ndarray:
+    """sgn_s(v) = tanh(v / scale), the smooth sign used for Coulomb friction (eq. 12)."""
+    return np.tanh(np.asarray(v) / scale)
+
+
+def link_kinematics(data: mujoco.MjData, idx: SnakeIndex, root_body: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cos theta_i, sin theta_i, v_i) of links 1..N from MuJoCo's position and velocity stages.
+
+    v_i (N, 2) is the world velocity of link i's CM: d.cvel is the spatial velocity [w; v] of each body
+    expressed at the subtree CM of the root body, so v_i = v + w x (xipos_i - subtree_com_root).
+    """
+    b = idx.bodies
+    xmat = data.xmat[b]
+    cvel = data.cvel[b]
+    r = data.xipos[b, :2] - data.subtree_com[root_body, :2]
+    wz = cvel[:, 2]
+    v = cvel[:, 3:5] + wz[:, None] * np.stack([-r[:, 1], r[:, 0]], axis=1)
+    return xmat[:, 0], xmat[:, 3], v
+
+
+class LinkFriction:
+    """Anisotropic viscous + Coulomb friction of every link (eqs. 10-16) for one MuJoCo model."""
+
+    def __init__(self, params: SnakeParams, model: mujoco.MjModel, idx: SnakeIndex | None = None):
+        self.params = params
+        self.idx = idx or SnakeIndex.from_model(model)
+        if self.idx.n_links != params.n_links:
+            raise ValueError(f"model has {self.idx.n_links} links but params.n_links = {params.n_links}")
+        self.root_body = int(self.idx.bodies[-1])
+        # ancestry[dof, link] = 1 if the dof moves link's body (for tau_f = sum J^T F, eq. 16)
+        anc = np.zeros((model.nv, params.n_links))
+        for k, body in enumerate(self.idx.bodies):
+            b = int(body)
+            while b > 0:
+                for dof in range(model.body_dofadr[b], model.body_dofadr[b] + model.body_dofnum[b]):
+                    anc[dof, k] = 1.0
+                b = int(model.body_parentid[b])
+        self._ancestry = anc
+        self._coulomb = params.has_coulomb
+        self._mg_mu = params.link_mass * params.gravity * np.array([params.mu_t, params.mu_n])
+
+    def link_forces(self, cos: np.ndarray, sin: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """World friction forces F_i (N, 2) on the link CMs (eqs. 12-15)."""
+        p = self.params
+        vt = cos * v[:, 0] + sin * v[:, 1]      # eq. 14: R^T v
+        vn = -sin * v[:, 0] + cos * v[:, 1]
+        ft = -p.c_t * vt
+        fn = -p.c_n * vn
+        if self._coulomb:
+            ft = ft - self._mg_mu[0] * smooth_sign(vt, p.coulomb_smoothing)
+            fn = fn - self._mg_mu[1] * smooth_sign(vn, p.coulomb_smoothing)
+        return np.stack([cos * ft - sin * fn, sin * ft + cos * fn], axis=1)  # eq. 15: R f
+
+    def evaluate(self, data: mujoco.MjData) -> np.ndarray:
+        """F_i (N, 2) at the state whose position and velocity stages ``data`` holds."""
+        cos, sin, v = link_kinematics(data, self.idx, self.root_body)
+        return self.link_forces(cos, sin, v)
+
+    def apply(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Overwrite the links' rows of ``xfrc_applied`` with the friction at the current stage."""
+        forces = self.evaluate(data)
+        rows = data.xfrc_applied[self.idx.bodies]
+        rows[:] = 0.0
+        rows[:, :2] = forces
+        data.xfrc_applied[self.idx.bodies] = rows
+        return forces
+
+    def generalized(self, data: mujoco.MjData, forces: np.ndarray) -> np.ndarray:
+        """tau_f = sum_i J_i^T F_i (nv,) for forces F_i at the link CMs (eq. 16), from d.cdof.
+
+        The Jacobian column of dof j at point x is cdof_lin_j + cdof_ang_j x (x - subtree_com_root)
+        for every dof j that is an ancestor of the body; this evaluates all of them at once.
+        """
+        b = self.idx.bodies
+        r = data.xipos[b, :2] - data.subtree_com[self.root_body, :2]
+        moment = r[:, 0] * forces[:, 1] - r[:, 1] * forces[:, 0]  # z of r x F
+        f_sum = self._ancestry @ forces          # (nv, 2)
+        m_sum = self._ancestry @ moment          # (nv,)
+        cdof = data.cdof
+        return cdof[:, 3] * f_sum[:, 0] + cdof[:, 4] * f_sum[:, 1] + cdof[:, 2] * m_sum
+
+
+_registry: dict[int, tuple[mujoco.MjData, LinkFriction]] = {}
+_registry_lock = threading.Lock()
+
+
+def _dispatch(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    entry = _registry.get(id(data))
+    if entry is not None and entry[0] is data:
+        entry[1].apply(model, data)
+
+
+@contextlib.contextmanager
+def stage_friction(data: mujoco.MjData, friction: LinkFriction):
+    """Within this context, MuJoCo evaluates ``friction`` at every integrator stage of ``data``.
+
+    Raises RuntimeError if another (non snake_mj) control callback is installed.
+    """
+    with _registry_lock:
+        current = mujoco.get_mjcb_control()
+        if current is not None and current is not _dispatch:
+            raise RuntimeError("another mjcb_control callback is installed; snake_mj needs it for friction")
+        if id(data) in _registry:
+            raise RuntimeError("this MjData is already being simulated")
+        _registry[id(data)] = (data, friction)
+        mujoco.set_mjcb_control(_dispatch)
+    try:
+        yield
+    finally:
+        with _registry_lock:
+            _registry.pop(id(data), None)
+            if not _registry:
+                mujoco.set_mjcb_control(None)

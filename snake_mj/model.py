@@ -1,0 +1,186 @@
+"""The MJCF model of an N-link planar snake, built from parameters with ``mujoco.MjSpec``.
+
+Mapping between the paper's robot (Sec. 2) and MuJoCo (see ``shared/CONVENTIONS.md``):
+
+* The root body is the head, link N, with three 1-DoF joints ``root_x``, ``root_y`` (slides) and
+  ``root_yaw`` (hinge about z). Every body's frame sits at the *front end* of its link with its x axis
+  along the link (rear end to front end), so link i's capsule runs from (-2l, 0, 0) to (0, 0, 0) and its
+  CM is at (-l, 0, 0).
+* Link i (i = N-1 ... 1) hangs off the rear end of link i+1 by the hinge ``joint_i``, whose angle is
+  exactly the paper's q_i = theta_i - theta_{i+1} (eq. 1).
+* Hence nq = nv = N + 2 and qpos = [x_head, y_head, theta_N, q_{N-1}, ..., q_1], where (x_head, y_head) is
+  the front end of the head. Code never slices qpos by position: indices come from names (``SnakeIndex``).
+* Each joint i has a torque motor ``motor_i`` (gear 1, unlimited): ctrl = tau_i, positive tau_i drives q_i
+  positive.
+* Gravity and contacts are off: the model is planar by construction and the ground acts only through the
+  friction model (``snake_mj.friction``). Masses and inertias are explicit: the paper's J is used as
+  stated (it is not the rod value m (2l)^2 / 12); only Izz enters planar motion, the other two principal
+  moments are set equal to it so that the triangle inequality holds.
+* Optional ``native_friction``: two ``velocity`` actuators per link on the site ``cm_i`` at the link CM
+  (``drag_t_i`` along the link, kv = c_t; ``drag_n_i`` normal to it, kv = c_n; ctrl fixed at 0) make MuJoCo
+  produce exactly f_t = -c_t v_t, f_n = -c_n v_n (eq. 13) at every integrator stage. This is the fast path;
+  the reference path writes the same forces into ``xfrc_applied`` (``snake_mj.friction``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from snake_mj.params import ParameterError, SnakeParams, check_positive
+
+__all__ = ["INTEGRATORS", "SnakeIndex", "build_spec", "build_model", "link_name", "joint_name",
+           "motor_name"]
+
+#: Integrators accepted by name (MuJoCo's enum names without the prefix, lower case).
+INTEGRATORS = {
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+ROOT_JOINTS = ("root_x", "root_y", "root_yaw")
+
+
+def link_name(i: int) -> str:
+    """Body of link i (1 = tail, N = head)."""
+    return f"link_{i}"
+
+
+def joint_name(i: int) -> str:
+    """Hinge whose angle is q_i (eq. 1)."""
+    return f"joint_{i}"
+
+
+def motor_name(i: int) -> str:
+    """Torque actuator on joint i."""
+    return f"motor_{i}"
+
+
+def _integrator(name: str) -> mujoco.mjtIntegrator:
+    try:
+        return INTEGRATORS[str(name).lower()]
+    except KeyError:
+        raise ParameterError("integrator", name, f"one of {', '.join(INTEGRATORS)}") from None
+
+
+def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, integrator: str = "rk4",
+               native_friction: bool = False) -> mujoco.MjSpec:
+    """The MjSpec of the snake described by ``params``.
+
+    Args:
+        params: the robot.
+        timestep: physics timestep [s].
+        integrator: one of ``INTEGRATORS``.
+        native_friction: add the velocity actuators that model viscous friction (eq. 13) inside MuJoCo.
+    """
+    if not isinstance(params, SnakeParams):
+        raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
+    timestep = check_positive("timestep", timestep)
+    n, l, r = params.n_links, params.link_half_length, params.link_radius
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"snake{n}"
+    spec.compiler.degree = False
+    spec.option.timestep = timestep
+    spec.option.integrator = _integrator(integrator)
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.option.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+    parent = spec.worldbody
+    for i in range(n, 0, -1):  # head first: link N is the root
+        body = parent.add_body(name=link_name(i), pos=[0.0, 0.0, 0.0] if i == n else [-2 * l, 0.0, 0.0])
+        body.explicitinertial = True
+        body.mass = params.link_mass
+        body.ipos = [-l, 0.0, 0.0]
+        body.inertia = [params.link_inertia] * 3
+        if i == n:
+            body.add_joint(name="root_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
+            body.add_joint(name="root_y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0])
+            body.add_joint(name="root_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+        else:
+            body.add_joint(name=joint_name(i), type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1])
+        body.add_geom(name=f"capsule_{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                      fromto=[-2 * l, 0.0, 0.0, 0.0, 0.0, 0.0], size=[r, 0.0, 0.0],
+                      rgba=[0.2, 0.6, 0.3, 1.0] if i < n else [0.8, 0.4, 0.1, 1.0])
+        body.add_site(name=f"cm_{i}", pos=[-l, 0.0, 0.0])
+        parent = body
+
+    for i in range(1, n):
+        spec.add_actuator(name=motor_name(i), target=joint_name(i),
+                          trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
+    if native_friction:
+        for i in range(1, n + 1):
+            for suffix, axis, kv in (("t", [1, 0, 0], params.c_t), ("n", [0, 1, 0], params.c_n)):
+                act = spec.add_actuator(name=f"drag_{suffix}_{i}", target=f"cm_{i}",
+                                        trntype=mujoco.mjtTrn.mjTRN_SITE, gear=axis + [0, 0, 0])
+                # velocity actuator: force = kv (ctrl - velocity) with ctrl = 0
+                act.set_to_velocity(kv=kv)
+                act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    return spec
+
+
+def build_model(params: SnakeParams = SnakeParams(), **kwargs) -> mujoco.MjModel:
+    """Compile ``build_spec(params, **kwargs)``."""
+    return build_spec(params, **kwargs).compile()
+
+
+@dataclass(frozen=True)
+class SnakeIndex:
+    """Addresses into MuJoCo arrays, resolved by name, in the paper's numbering.
+
+    Attributes:
+        n_links: N.
+        bodies: body ids of links 1..N, shape (N,).
+        root_qpos: qpos addresses of (root_x, root_y, root_yaw).
+        root_dof: dof addresses of (root_x, root_y, root_yaw) -- the unactuated dofs "u".
+        joint_qpos: qpos addresses of q_1..q_{N-1} (paper order).
+        joint_dof: dof addresses of q_1..q_{N-1} -- the actuated dofs "a".
+        motors: actuator ids of motor_1..motor_{N-1}.
+    """
+
+    n_links: int
+    bodies: np.ndarray
+    root_qpos: np.ndarray
+    root_dof: np.ndarray
+    joint_qpos: np.ndarray
+    joint_dof: np.ndarray
+    motors: np.ndarray
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> SnakeIndex:
+        n = sum(1 for b in range(model.nbody) if model.body(b).name.startswith("link_"))
+        if n < 2:
+            raise ValueError("model has no snake: expected bodies link_1 .. link_N, N >= 2")
+
+        def ids(names, kind):
+            try:
+                return np.array([getattr(model, kind)(name).id for name in names], dtype=int)
+            except KeyError as exc:
+                raise ValueError(f"model lacks {kind} {exc}") from None
+
+        joints = ids([joint_name(i) for i in range(1, n)], "joint")
+        roots = ids(ROOT_JOINTS, "joint")
+        idx = cls(
+            n_links=n,
+            bodies=ids([link_name(i) for i in range(1, n + 1)], "body"),
+            root_qpos=model.jnt_qposadr[roots].copy(),
+            root_dof=model.jnt_dofadr[roots].copy(),
+            joint_qpos=model.jnt_qposadr[joints].copy(),
+            joint_dof=model.jnt_dofadr[joints].copy(),
+            motors=ids([motor_name(i) for i in range(1, n)], "actuator"),
+        )
+        for arr in (idx.bodies, idx.root_qpos, idx.root_dof, idx.joint_qpos, idx.joint_dof, idx.motors):
+            arr.setflags(write=False)
+        return idx
+
+    def heading_weights(self, nv: int) -> np.ndarray:
+        """w with theta_bar = w . qpos = theta_N + (1/N) sum_z z q_z (eq. 7), also theta_bar' = w . qvel."""
+        n = self.n_links
+        w = np.zeros(nv)
+        w[self.root_dof[2]] = 1.0
+        w[self.joint_dof] = np.arange(1, n) / n
+        return w

@@ -1,0 +1,120 @@
+"""Physical parameters of the planar snake robot (paper Sec. 2 and Sec. 8).
+
+All quantities are SI. Defaults are the robot of the paper's Sec. 8: N = 4 links of mass 0.1 kg,
+half-length l = 0.14 m (a link is 2l long), moment of inertia J = 0.0016 kg m^2 about the link's CM,
+viscous friction c_t = 1, c_n = 20 (N s/m) and no Coulomb friction.
+
+Note that the paper's J is not m (2l)^2 / 12 = 6.5e-4 kg m^2 (a slender rod); the stated value is used
+as given.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+__all__ = ["ParameterError", "SnakeParams", "check_finite", "check_positive", "check_nonnegative"]
+
+
+class ParameterError(ValueError):
+    """An invalid parameter. ``name`` is the parameter, ``accepted`` the accepted range, in words."""
+
+    def __init__(self, name: str, value: object, accepted: str):
+        self.name = name
+        self.value = value
+        self.accepted = accepted
+        super().__init__(f"{name} = {value!r} is invalid; accepted: {accepted}")
+
+
+def check_finite(name: str, value: float) -> float:
+    """Return ``value`` as float, or raise ParameterError if it is not a finite real number."""
+    if isinstance(value, bool):
+        raise ParameterError(name, value, "a finite real number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, "a finite real number") from None
+    if not math.isfinite(x):
+        raise ParameterError(name, value, "a finite real number")
+    return x
+
+
+def check_positive(name: str, value: float) -> float:
+    x = check_finite(name, value)
+    if x <= 0.0:
+        raise ParameterError(name, value, "a finite number > 0")
+    return x
+
+
+def check_nonnegative(name: str, value: float) -> float:
+    x = check_finite(name, value)
+    if x < 0.0:
+        raise ParameterError(name, value, "a finite number >= 0")
+    return x
+
+
+def check_int(name: str, value: int, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:
+        raise ParameterError(name, value, f"an integer >= {minimum}")
+    if int(value) < minimum:
+        raise ParameterError(name, value, f"an integer >= {minimum}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SnakeParams:
+    """The robot: N equal links with ground friction (eqs. 8, 10-16).
+
+    Attributes:
+        n_links: N, number of links (>= 2). Link 1 is the tail, link N the head.
+        link_mass: m, mass of one link [kg].
+        link_half_length: l, half the length of one link [m]; a link is 2l long.
+        link_inertia: J, moment of inertia of one link about its CM, normal to the plane [kg m^2].
+        c_t: viscous friction coefficient along the link (eq. 13) [N s/m].
+        c_n: viscous friction coefficient normal to the link (eq. 13) [N s/m].
+        mu_t: Coulomb friction coefficient along the link (eq. 12) [-].
+        mu_n: Coulomb friction coefficient normal to the link (eq. 12) [-].
+        gravity: g, only enters Coulomb friction through m g (eq. 12) [m/s^2].
+        coulomb_smoothing: v_s, velocity scale of the smooth sign sgn(v) ~ tanh(v / v_s) used for
+            Coulomb friction [m/s].
+        link_radius: capsule radius, for display only (no contacts, inertia is explicit) [m].
+    """
+
+    n_links: int = 4
+    link_mass: float = 0.1
+    link_half_length: float = 0.14
+    link_inertia: float = 0.0016
+    c_t: float = 1.0
+    c_n: float = 20.0
+    mu_t: float = 0.0
+    mu_n: float = 0.0
+    gravity: float = 9.81
+    coulomb_smoothing: float = 1e-3
+    link_radius: float = 0.02
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_links", check_int("n_links", self.n_links, 2))
+        for name in ("link_mass", "link_half_length", "link_inertia", "gravity", "coulomb_smoothing",
+                     "link_radius"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("c_t", "c_n", "mu_t", "mu_n"):
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
+
+    @property
+    def n_joints(self) -> int:
+        """N - 1 actuated joints."""
+        return self.n_links - 1
+
+    @property
+    def has_coulomb(self) -> bool:
+        return self.mu_t > 0.0 or self.mu_n > 0.0
+
+    def replace(self, **changes) -> SnakeParams:
+        """A copy with some fields changed (validated)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(sorted(unknown)[0], changes[sorted(unknown)[0]],
+                                 f"one of {[f.name for f in fields(self)]}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return SnakeParams(**values)

@@ -1,0 +1,126 @@
+"""The plant: a MuJoCo model and data of the snake that answers questions in the paper's terms.
+
+It converts between the paper's coordinates (``SnakeState``) and MuJoCo's qpos/qvel, and gives a
+controller what partial feedback linearization needs (eqs. 17-22): the mass matrix from ``mj_fullM``,
+the bias forces ``qfrc_bias`` and the generalized friction (eq. 16), all in MuJoCo's dof order, with the
+index sets of the actuated ("a": q_1..q_{N-1}) and unactuated ("u": root x, y, yaw) dofs.
+
+It never steps the simulation; ``snake_mj.sim`` owns the loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from snake_mj.friction import LinkFriction
+from snake_mj.model import SnakeIndex
+from snake_mj.params import SnakeParams
+from snake_mj.state import SnakeState, link_angles
+
+__all__ = ["Dynamics", "Plant"]
+
+
+@dataclass(frozen=True, eq=False)
+class Dynamics:
+    """M qacc + h = B tau at one state, in MuJoCo's dof order (eq. 9).
+
+    Attributes:
+        mass_matrix: M (nv, nv) from mj_fullM.
+        bias: h = qfrc_bias - tau_f (nv,): Coriolis/centrifugal minus the generalized friction, so that
+            M qacc = B tau - h (the paper's h_1, h_2 in eqs. 17-18 "include all the contributions of the
+            Coriolis, centrifugal and friction forces").
+        friction: tau_f (nv,), generalized friction force (eq. 16; it enters with + on the right side).
+        actuated: dof addresses of q_1..q_{N-1} (paper order).
+        unactuated: dof addresses of (root_x, root_y, root_yaw).
+        heading_weights: w (nv,) with theta_bar = w . qpos (eq. 7).
+    """
+
+    mass_matrix: np.ndarray
+    bias: np.ndarray
+    friction: np.ndarray
+    actuated: np.ndarray
+    unactuated: np.ndarray
+    heading_weights: np.ndarray
+
+
+class Plant:
+    """A snake in MuJoCo: model, data, names resolved once, conversions to the paper's coordinates."""
+
+    def __init__(self, params: SnakeParams, model: mujoco.MjModel, data: mujoco.MjData | None = None):
+        self.params = params
+        self.model = model
+        self.data = data if data is not None else mujoco.MjData(model)
+        self.idx = SnakeIndex.from_model(model)
+        if self.idx.n_links != params.n_links:
+            raise ValueError(f"model has {self.idx.n_links} links, params.n_links = {params.n_links}")
+        self.friction = LinkFriction(params, model, self.idx)
+        n, l = params.n_links, params.link_half_length
+        j = np.arange(1, n + 1)
+        #: head front end minus CM = sum_j a_j e(theta_j), a_j = l (2j - 1) / N  (from eqs. 3, 5)
+        self._tip_coeff = l * (2 * j - 1) / n
+        self._z_over_n = np.arange(1, n) / n
+        self.heading_weights = self.idx.heading_weights(model.nv)
+        self._mass = np.zeros((model.nv, model.nv))
+
+    # -- state conversion (pure kinematics, no MuJoCo call) ---------------------------------------
+    def set_state(self, state: SnakeState) -> None:
+        """Write ``state`` (paper coordinates) into qpos/qvel."""
+        if state.n_links != self.params.n_links:
+            raise ValueError(f"state has {state.n_links} links, the model {self.params.n_links}")
+        idx, d = self.idx, self.data
+        theta = link_angles(state.heading, state.joint_angles)
+        theta_dot = link_angles(state.heading_rate, state.joint_rates)
+        c, s = np.cos(theta), np.sin(theta)
+        a = self._tip_coeff
+        tip = state.cm + np.array([a @ c, a @ s])
+        tip_dot = state.cm_velocity + np.array([-(a * s) @ theta_dot, (a * c) @ theta_dot])
+        d.qpos[idx.root_qpos] = (tip[0], tip[1], theta[-1])
+        d.qvel[idx.root_dof] = (tip_dot[0], tip_dot[1], theta_dot[-1])
+        d.qpos[idx.joint_qpos] = state.joint_angles
+        d.qvel[idx.joint_dof] = state.joint_rates
+
+    def state_arrays(self) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, float, np.ndarray]:
+        """(cm, heading, q, cm_velocity, heading_rate, q_dot) from qpos/qvel (eqs. 1, 2, 5, 7)."""
+        idx, d = self.idx, self.data
+        x, y, theta_n = d.qpos[idx.root_qpos]
+        xd, yd, theta_n_dot = d.qvel[idx.root_dof]
+        q = d.qpos[idx.joint_qpos]
+        qd = d.qvel[idx.joint_dof]
+        heading = theta_n + self._z_over_n @ q
+        heading_rate = theta_n_dot + self._z_over_n @ qd
+        theta = link_angles(heading, q)
+        theta_dot = link_angles(heading_rate, qd)
+        c, s = np.cos(theta), np.sin(theta)
+        a = self._tip_coeff
+        cm = np.array([x - a @ c, y - a @ s])
+        cm_vel = np.array([xd + (a * s) @ theta_dot, yd - (a * c) @ theta_dot])
+        return cm, float(heading), q.copy(), cm_vel, float(heading_rate), qd.copy()
+
+    def state(self) -> SnakeState:
+        """The current state in the paper's coordinates."""
+        cm, heading, q, cmv, hr, qd = self.state_arrays()
+        return SnakeState(cm=cm, heading=heading, joint_angles=q, cm_velocity=cmv, heading_rate=hr,
+                          joint_rates=qd)
+
+    def link_angles(self) -> np.ndarray:
+        """theta_1..theta_N from qpos (eq. 7)."""
+        idx, d = self.idx, self.data
+        q = d.qpos[idx.joint_qpos]
+        return link_angles(d.qpos[idx.root_qpos[2]] + self._z_over_n @ q, q)
+
+    # -- dynamics ---------------------------------------------------------------------------------
+    def dynamics(self) -> Dynamics:
+        """M, h and tau_f at the current qpos/qvel (runs MuJoCo's position and velocity stages)."""
+        m, d = self.model, self.data
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        forces = self.friction.evaluate(d)
+        tau_f = self.friction.generalized(d, forces)
+        mass = np.empty((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, mass)
+        return Dynamics(mass_matrix=mass, bias=d.qfrc_bias - tau_f, friction=tau_f,
+                        actuated=self.idx.joint_dof, unactuated=self.idx.root_dof,
+                        heading_weights=self.heading_weights)

@@ -1,0 +1,294 @@
+"""The simulation loop: the one place where the snake is stepped.
+
+``simulate(params, controller, duration, initial, timestep)`` runs a controller against the MuJoCo model
+of the snake and returns a ``Trajectory``. The controller is evaluated once per control period (the
+timestep by default) at t_k = k * control_period and its torques are held until the next evaluation
+(zero-order hold, like a digital controller). The control period is part of the model: a torque held for
+1 ms is not the same input as a continuous one.
+
+Friction (eqs. 10-16) is evaluated in one of three ways (``friction=``):
+
+* ``"stage"`` (default): written into ``xfrc_applied`` at every integrator stage (4 per RK4 step), so the
+  integrator keeps its order.
+* ``"held"``: written into ``xfrc_applied`` once before each physics step and held over it. This is first
+  order in the timestep with RK4; it exists to measure that error, not for production runs.
+* ``"native"``: MuJoCo velocity actuators at the link CMs produce the same viscous forces inside the engine
+  (viscous friction only; a fast path, tested against ``"stage"``).
+
+A controller is any callable ``(t, state) -> torques`` of shape (N-1,) in the paper's convention
+(positive tau_i drives q_i positive). ``state`` is an ``Observation``: a ``SnakeState`` that can also answer
+``state.dynamics()`` (mass matrix, bias and friction forces; see ``snake_mj.plant.Dynamics``). If the
+controller has ``reset(control_period)`` it is called first; if it has ``last`` (a
+``controllers.ControlInfo``) after a call, its internal signals are recorded.
+
+The run stops early, keeping everything computed so far, when the controller raises
+``snake_mj.ControllerFault`` or returns non-finite torques (status ``"controller_fault"``), when
+the state becomes non-finite or MuJoCo warns (``"diverged"``), or on KeyboardInterrupt
+(``"interrupted"``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from snake_mj.faults import ControllerFault
+from snake_mj.friction import stage_friction
+from snake_mj.model import build_model
+from snake_mj.params import ParameterError, SnakeParams, check_positive
+from snake_mj.plant import Dynamics, Plant
+from snake_mj.state import SnakeState, link_angles, link_positions, params_match_state
+
+__all__ = ["FRICTION_MODES", "Observation", "Trajectory", "simulate", "check_period"]
+
+FRICTION_MODES = ("stage", "held", "native")
+
+_WARNINGS = [w for w in mujoco.mjtWarning.__members__.values() if w != mujoco.mjtWarning.mjNWARNING]
+
+
+@dataclass(frozen=True, eq=False)
+class Observation(SnakeState):
+    """The state handed to a controller; ``dynamics()`` asks the plant for M, h and tau_f (eq. 9)."""
+
+    plant: Plant | None = field(default=None, repr=False)
+
+    def dynamics(self) -> Dynamics:
+        if self.plant is None:
+            raise RuntimeError("this observation is not attached to a plant")
+        return self.plant.dynamics()
+
+    @classmethod
+    def _trusted(cls, plant: Plant, cm, heading, q, cm_velocity, heading_rate, q_dot) -> Observation:
+        """Build without validation (the simulation loop's values are already checked arrays)."""
+        obs = object.__new__(cls)
+        obs.__dict__.update(cm=cm, heading=heading, joint_angles=q, cm_velocity=cm_velocity,
+                            heading_rate=heading_rate, joint_rates=q_dot, plant=plant)
+        return obs
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Samples at the control instants t_k, k = 0..T-1, in the paper's coordinates.
+
+    Row k holds the state at t_k and the torques the controller computed from it (applied on
+    [t_k, t_{k+1})). Internal controller signals are NaN where the controller does not define them.
+
+    Attributes:
+        t: (T,) [s]; cm: (T, 2) [m]; heading: (T,) theta_bar [rad]; joint_angles: (T, N-1) q [rad];
+        link_angles: (T, N) theta_i [rad]; cm_velocity: (T, 2) [m/s]; heading_rate: (T,) [rad/s];
+        joint_rates: (T, N-1) [rad/s]; torques: (T, N-1) [N m]; q_ref: (T, N-1) [rad]; phi0: (T,) [rad];
+        theta_d: (T,) [rad]; heading_error: (T,) [rad]; cross_track: (T,) [m]; sum_beta: (T,) [-];
+        phi0_demanded: (T,) [rad].
+        status: "completed", "controller_fault", "diverged" or "interrupted".
+        message: why the run stopped early ("" when completed). details: numbers of a fault.
+        wall_time: seconds spent in the loop.
+    """
+
+    t: np.ndarray
+    cm: np.ndarray
+    heading: np.ndarray
+    joint_angles: np.ndarray
+    link_angles: np.ndarray
+    cm_velocity: np.ndarray
+    heading_rate: np.ndarray
+    joint_rates: np.ndarray
+    torques: np.ndarray
+    q_ref: np.ndarray
+    phi0: np.ndarray
+    theta_d: np.ndarray
+    heading_error: np.ndarray
+    cross_track: np.ndarray
+    sum_beta: np.ndarray
+    phi0_demanded: np.ndarray
+    status: str = "completed"
+    message: str = ""
+    details: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    def __len__(self) -> int:
+        return self.t.size
+
+    def link_positions(self, half_length: float) -> np.ndarray:
+        """Link CM positions (T, N, 2) (eqs. 3, 6)."""
+        return link_positions(self.cm, self.link_angles, half_length)
+
+
+def check_period(duration: float, period: float, name: str = "duration", of: str = "timestep") -> int:
+    """Number of whole periods in ``duration``; ParameterError unless it is a whole number."""
+    ratio = duration / period
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ParameterError(name, duration, f"a positive whole multiple of the {of} ({period:g} s)")
+    return n
+
+
+class _Buffers:
+    """Preallocated trajectory arrays, filled row by row."""
+
+    SCALARS = ("t", "heading", "heading_rate", "phi0", "theta_d", "heading_error", "cross_track",
+               "sum_beta", "phi0_demanded")
+
+    def __init__(self, rows: int, n: int):
+        nan = np.nan
+        self.rows = 0
+        self.a = {k: np.full(rows, nan) for k in self.SCALARS}
+        for k, w in (("cm", 2), ("cm_velocity", 2), ("joint_angles", n - 1), ("joint_rates", n - 1),
+                     ("torques", n - 1), ("q_ref", n - 1), ("link_angles", n)):
+            self.a[k] = np.full((rows, w), nan)
+
+    def trimmed(self) -> dict:
+        return {k: v[: self.rows].copy() for k, v in self.a.items()}
+
+
+def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
+             timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
+             friction: str = "stage", recorder=None, progress=None,
+             model: mujoco.MjModel | None = None) -> Trajectory:
+    """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds.
+
+    Args:
+        params: the robot (``SnakeParams``).
+        controller: callable ``(t, state) -> torques (N-1,)``; see the module docstring.
+        duration: simulated time [s], a whole number of control periods.
+        initial: the state at t = 0 (default: straight, at rest, CM at the origin, heading 0).
+        timestep: physics timestep [s].
+        control_period: controller period [s], a whole number of timesteps (default: ``timestep``).
+        integrator: "rk4" (default), "euler", "implicit" or "implicitfast".
+        friction: "stage" (default), "held" or "native"; see the module docstring.
+        recorder: optional ``snake_mj.recording.Recorder``; gets every sample as it is computed.
+        progress: optional callable ``(t, duration)``, called about every 1 % of the run.
+        model: optional prebuilt model (must match params, timestep, integrator and friction mode).
+
+    Returns:
+        A ``Trajectory``; check ``status`` for runs that stopped early.
+    """
+    if not isinstance(params, SnakeParams):
+        raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
+    duration = check_positive("duration", duration)
+    timestep = check_positive("timestep", timestep)
+    control_period = timestep if control_period is None else check_positive("control_period",
+                                                                             control_period)
+    substeps = check_period(control_period, timestep, "control_period", "timestep")
+    n_ticks = check_period(duration, control_period, "duration", "control period")
+    if friction not in FRICTION_MODES:
+        raise ParameterError("friction", friction, f"one of {', '.join(FRICTION_MODES)}")
+    if friction == "native" and params.has_coulomb:
+        raise ParameterError("friction", friction, "'stage' or 'held' when Coulomb friction is on")
+    initial = initial if initial is not None else SnakeState.straight(params.n_links)
+    params_match_state(params, initial)
+    if model is None:
+        model = build_model(params, timestep=timestep, integrator=integrator,
+                            native_friction=friction == "native")
+    plant = Plant(params, model)
+    m, d = plant.model, plant.data
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # let divergence show, not reset
+    plant.set_state(initial)
+    motors, fr = plant.idx.motors, plant.friction
+    n = params.n_links
+
+    if hasattr(controller, "reset"):
+        controller.reset(control_period)
+    buf = _Buffers(n_ticks + 1, n)
+    a = buf.a
+    status, message, details = "completed", "", {}
+    progress_every = max(1, n_ticks // 100)
+    started = time.perf_counter()
+    context = stage_friction(d, fr) if friction == "stage" else contextlib.nullcontext()
+    try:
+        with context:
+            for k in range(n_ticks + 1):
+                t = k * control_period
+                cm, heading, q, cmv, hr, qd = plant.state_arrays()
+                obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+                try:
+                    tau = np.asarray(controller(t, obs), dtype=float)
+                except ControllerFault as exc:
+                    status, message = "controller_fault", f"t = {t:.4f} s: {exc}"
+                    details = {"t": t, **exc.details}
+                    _store_state(buf, t, cm, heading, q, cmv, hr, qd)
+                    a["sum_beta"][buf.rows] = details.get("sum_beta", np.nan)
+                    a["phi0_demanded"][buf.rows] = details.get("phi0_demanded", np.nan)
+                    buf.rows += 1
+                    if recorder is not None:
+                        _record(recorder, a, buf.rows - 1, params)
+                    break
+                if tau.shape != (n - 1,):
+                    raise ValueError(f"controller returned torques of shape {tau.shape}, expected "
+                                     f"({n - 1},)")
+                info = getattr(controller, "last", None)
+                r = buf.rows
+                _store_state(buf, t, cm, heading, q, cmv, hr, qd)
+                a["torques"][r] = tau
+                if info is not None:
+                    a["q_ref"][r], a["phi0"][r], a["theta_d"][r] = info.q_ref, info.phi0, info.theta_d
+                    a["heading_error"][r], a["cross_track"][r] = info.heading_error, info.cross_track
+                    a["sum_beta"][r], a["phi0_demanded"][r] = info.sum_beta, info.phi0_demanded
+                buf.rows += 1
+                if recorder is not None:
+                    _record(recorder, a, r, params)
+                if not np.all(np.isfinite(tau)):
+                    status, message = "controller_fault", f"t = {t:.4f} s: controller returned {tau}"
+                    details = {"t": t}
+                    break
+                if progress is not None and k % progress_every == 0:
+                    progress(t, duration)
+                if k == n_ticks:
+                    break
+                d.ctrl[motors] = tau
+                for _ in range(substeps):
+                    if friction == "held":
+                        mujoco.mj_fwdPosition(m, d)
+                        mujoco.mj_fwdVelocity(m, d)
+                        fr.apply(m, d)
+                    mujoco.mj_step(m, d)
+                if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+                    status = "diverged"
+                    message = f"t = {t + control_period:.4f} s: the state became non-finite"
+                    details = {"t": t + control_period}
+                    break
+                if k % 1000 == 999 and _warned(d):
+                    status, message = "diverged", f"t = {t + control_period:.4f} s: {_warned(d)}"
+                    details = {"t": t + control_period}
+                    break
+            else:  # pragma: no cover - the loop always breaks at k == n_ticks
+                pass
+        if status == "completed" and _warned(d):
+            status, message = "diverged", f"MuJoCo warned during the run: {_warned(d)}"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        message = f"interrupted at t = {a['t'][max(buf.rows - 1, 0)]:.4f} s"
+    wall = time.perf_counter() - started
+    if progress is not None and status == "completed":
+        progress(duration, duration)
+    return Trajectory(**buf.trimmed(), status=status, message=message, details=details, wall_time=wall)
+
+
+def _store_state(buf: _Buffers, t, cm, heading, q, cmv, hr, qd) -> None:
+    a, r = buf.a, buf.rows
+    a["t"][r], a["cm"][r], a["heading"][r] = t, cm, heading
+    a["joint_angles"][r], a["cm_velocity"][r] = q, cmv
+    a["heading_rate"][r], a["joint_rates"][r] = hr, qd
+    a["link_angles"][r] = link_angles(heading, q)
+
+
+def _warned(d: mujoco.MjData) -> str:
+    bad = [f"{w.name} ({d.warning[w].number}x)" for w in _WARNINGS if d.warning[w].number > 0]
+    return ", ".join(bad)
+
+
+def _record(recorder, a: dict, r: int, params: SnakeParams) -> None:
+    theta = a["link_angles"][r]
+    recorder.append(
+        a["t"][r], cm=a["cm"][r], heading=a["heading"][r], theta_d=a["theta_d"][r],
+        heading_error=a["heading_error"][r], cross_track=a["cross_track"][r], q=a["joint_angles"][r],
+        q_ref=a["q_ref"][r], phi0=a["phi0"][r], torque=a["torques"][r],
+        link_cm=link_positions(a["cm"][r], theta, params.link_half_length), link_angle=theta)
