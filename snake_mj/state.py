@@ -19,7 +19,7 @@ __all__ = ["SnakeState", "link_angles", "joint_angles_from_links", "heading_from
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(size, float(value))
+    arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(size, float(value))
     if arr.shape != (size,):
         raise ParameterError(name, value, f"an array of shape ({size},), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -1,0 +1,67 @@
+"""MuJoCo against the independent Lagrangian model (snake_mj.reference), same held torques.
+
+Issue requirement: at the default integrator (RK4) and timestep (1 ms), open-loop joint torques held over
+each 1 ms control period give a CM within 1 mm and a heading within 2 mrad of the reference over 10 s,
+for N = 3, 4 and 8 (and two friction settings).
+"""
+
+import numpy as np
+import pytest
+
+from controllers.pfl import pfl_terms
+from snake_mj import Plant, SnakeParams, SnakeState, build_model, simulate
+from snake_mj.reference import ReferenceModel, simulate_reference
+from tests.conftest import random_state
+
+CM_TOL = 1e-3        # m
+HEADING_TOL = 2e-3   # rad
+
+
+def open_loop(t, state):
+    """tau_i = 0.05 sin(6 pi/5 t + (i - 1) 2 pi/9) N m, a gait-like open-loop input."""
+    return 0.05 * np.sin(6 * np.pi / 5 * t + np.arange(state.joint_angles.size) * 2 * np.pi / 9)
+
+
+def _errors(params, duration, friction="stage"):
+    init = SnakeState.straight(params.n_links)
+    ref = simulate_reference(params, open_loop, duration, init, control_period=1e-3)
+    sim = simulate(params, open_loop, duration, init, 1e-3, friction=friction)
+    assert np.array_equal(sim.t, ref.t)
+    return np.abs(sim.cm - ref.cm).max(), np.abs(sim.heading - ref.heading).max()
+
+
+def test_short_run_agrees_with_reference():
+    cm, heading = _errors(SnakeParams(n_links=4), 2.0)
+    assert cm < CM_TOL * 1e-3 and heading < HEADING_TOL * 1e-3  # far inside the requirement
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [3, 4, 8])
+@pytest.mark.parametrize("friction", [dict(c_t=1.0, c_n=20.0), dict(c_t=0.5, c_n=5.0)])
+def test_ten_seconds_agree_with_reference(n, friction):
+    cm, heading = _errors(SnakeParams(n_links=n, **friction), 10.0)
+    assert cm < CM_TOL and heading < HEADING_TOL
+
+
+def test_friction_held_over_a_step_is_measurably_worse():
+    """Why friction is evaluated at every RK4 stage: holding it over the step is first order."""
+    p = SnakeParams(n_links=4, c_t=0.5, c_n=5.0)
+    staged = _errors(p, 2.0, "stage")
+    held = _errors(p, 2.0, "held")
+    assert held[0] > 100 * staged[0]
+
+
+@pytest.mark.parametrize("n", [3, 4, 8])
+def test_reference_pfl_terms_equal_the_controllers(rng, n):
+    """f_N and beta (eq. 22) of the reference model equal those the controller computes from MuJoCo."""
+    p = SnakeParams(n_links=n, mu_t=0.1, mu_n=0.2)
+    plant, ref = Plant(p, build_model(p)), ReferenceModel(p)
+    for _ in range(5):
+        s = random_state(rng, n)
+        plant.set_state(s)
+        terms = pfl_terms(plant.dynamics())
+        f_n, beta = ref.pfl_terms(s.q(), s.qdot())
+        assert abs(terms.f_n - f_n) < 1e-9 * max(1.0, abs(f_n))
+        assert np.allclose(terms.beta, beta, atol=1e-12)
+        vartheta = rng.normal(size=n - 1)
+        assert np.allclose(terms.torque(vartheta), ref.pfl_torque(s.q(), s.qdot(), vartheta), atol=1e-9)
