@@ -40,7 +40,7 @@ import numpy as np
 from snake_mj.faults import ControllerFault
 from snake_mj.friction import stage_friction
 from snake_mj.model import build_model
-from snake_mj.params import ParameterError, SnakeParams, check_positive
+from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Dynamics, Plant
 from snake_mj.state import SnakeState, link_angles, link_positions, params_match_state
 
@@ -73,7 +73,7 @@ class Observation(SnakeState):
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """Samples at the control instants t_k, k = 0..T-1, in the paper's coordinates.
+    """Samples at the control instants t_k (every ``sample_every``-th one), in the paper's coordinates.
 
     Row k holds the state at t_k and the torques the controller computed from it (applied on
     [t_k, t_{k+1})). Internal controller signals are NaN where the controller does not define them.
@@ -151,7 +151,7 @@ class _Buffers:
 
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
-             friction: str = "stage", recorder=None, progress=None,
+             friction: str = "stage", recorder=None, sample_every: int = 1, progress=None,
              model: mujoco.MjModel | None = None) -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds.
 
@@ -164,7 +164,10 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         control_period: controller period [s], a whole number of timesteps (default: ``timestep``).
         integrator: "rk4" (default), "euler", "implicit" or "implicitfast".
         friction: "stage" (default), "held" or "native"; see the module docstring.
-        recorder: optional ``snake_mj.recording.Recorder``; gets every sample as it is computed.
+        recorder: optional ``snake_mj.recording.Recorder``; gets each sample as it is computed.
+        sample_every: keep (and record) every ``sample_every``-th control instant, and the last one;
+            the controller still runs at every control period. 1 (default) keeps all; a larger value
+            bounds the memory of long runs.
         progress: optional callable ``(t, duration)``, called about every 1 % of the run.
         model: optional prebuilt model (must match params, timestep, integrator and friction mode).
 
@@ -178,6 +181,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     control_period = timestep if control_period is None else check_positive("control_period",
                                                                              control_period)
     substeps = check_period(control_period, timestep, "control_period", "timestep")
+    sample_every = check_int("sample_every", sample_every, 1)
     n_ticks = check_period(duration, control_period, "duration", "control period")
     if friction not in FRICTION_MODES:
         raise ParameterError("friction", friction, f"one of {', '.join(FRICTION_MODES)}")
@@ -197,7 +201,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
 
     if hasattr(controller, "reset"):
         controller.reset(control_period)
-    buf = _Buffers(n_ticks + 1, n)
+    buf = _Buffers(n_ticks // sample_every + 2, n)
     a = buf.a
     status, message, details = "completed", "", {}
     progress_every = max(1, n_ticks // 100)
@@ -209,33 +213,35 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
                 t = k * control_period
                 cm, heading, q, cmv, hr, qd = plant.state_arrays()
                 obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+                fault = None
                 try:
                     tau = np.asarray(controller(t, obs), dtype=float)
                 except ControllerFault as exc:
-                    status, message = "controller_fault", f"t = {t:.4f} s: {exc}"
-                    details = {"t": t, **exc.details}
-                    _store_state(buf, t, cm, heading, q, cmv, hr, qd)
-                    a["sum_beta"][buf.rows] = details.get("sum_beta", np.nan)
-                    a["phi0_demanded"][buf.rows] = details.get("phi0_demanded", np.nan)
-                    buf.rows += 1
-                    if recorder is not None:
-                        _record(recorder, a, buf.rows - 1, params)
-                    break
+                    fault, tau = exc, np.full(n - 1, np.nan)
                 if tau.shape != (n - 1,):
                     raise ValueError(f"controller returned torques of shape {tau.shape}, expected "
                                      f"({n - 1},)")
-                info = getattr(controller, "last", None)
-                r = buf.rows
-                _store_state(buf, t, cm, heading, q, cmv, hr, qd)
-                a["torques"][r] = tau
-                if info is not None:
-                    a["q_ref"][r], a["phi0"][r], a["theta_d"][r] = info.q_ref, info.phi0, info.theta_d
-                    a["heading_error"][r], a["cross_track"][r] = info.heading_error, info.cross_track
-                    a["sum_beta"][r], a["phi0_demanded"][r] = info.sum_beta, info.phi0_demanded
-                buf.rows += 1
-                if recorder is not None:
-                    _record(recorder, a, r, params)
-                if not np.all(np.isfinite(tau)):
+                finite = bool(np.isfinite(tau).all())
+                if k % sample_every == 0 or k == n_ticks or not finite:
+                    r = buf.rows
+                    _store_state(buf, t, cm, heading, q, cmv, hr, qd)
+                    a["torques"][r] = tau
+                    info = getattr(controller, "last", None) if fault is None else None
+                    if info is not None:
+                        a["q_ref"][r], a["phi0"][r], a["theta_d"][r] = info.q_ref, info.phi0, info.theta_d
+                        a["heading_error"][r], a["cross_track"][r] = info.heading_error, info.cross_track
+                        a["sum_beta"][r], a["phi0_demanded"][r] = info.sum_beta, info.phi0_demanded
+                    elif fault is not None:
+                        a["sum_beta"][r] = fault.details.get("sum_beta", np.nan)
+                        a["phi0_demanded"][r] = fault.details.get("phi0_demanded", np.nan)
+                    buf.rows += 1
+                    if recorder is not None:
+                        _record(recorder, a, r, params)
+                if fault is not None:
+                    status, message = "controller_fault", f"t = {t:.4f} s: {fault}"
+                    details = {"t": t, **fault.details}
+                    break
+                if not finite:
                     status, message = "controller_fault", f"t = {t:.4f} s: controller returned {tau}"
                     details = {"t": t}
                     break
@@ -259,8 +265,6 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
                     status, message = "diverged", f"t = {t + control_period:.4f} s: {_warned(d)}"
                     details = {"t": t + control_period}
                     break
-            else:  # pragma: no cover - the loop always breaks at k == n_ticks
-                pass
         if status == "completed" and _warned(d):
             status, message = "diverged", f"MuJoCo warned during the run: {_warned(d)}"
     except KeyboardInterrupt:

@@ -1,0 +1,255 @@
+"""Command line: run a scenario, stream it to a Rerun recording, print a summary.
+
+    python -m snake_mj.run --path slope                # the paper's scenario -> runs/slope.rrd
+    python -m snake_mj.run --path slope --spawn        # and watch it live
+    python -m snake_mj.run --heading-law paper         # the paper's heading law as written
+
+Exit status: 0 the run completed; 2 invalid input (nothing was simulated); 3 the run stopped early
+(controller fault or divergence; the recording keeps everything up to the stop); 130 interrupted by
+Ctrl-C (the recording keeps everything so far).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from snake_mj.params import ParameterError
+from snake_mj.scenario import GAMMA_LAWS, HEADING_LAW_NAMES, Scenario
+
+__all__ = ["main", "summarize"]
+
+EXIT_OK, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+# flag -> scenario field (flags override the config file)
+_FLAG_FIELDS = {
+    "path": "path", "heading_law": "heading_law", "duration": "duration", "n_links": "n_links",
+    "timestep": "timestep", "control_period": "control_period", "c_t": "c_t", "c_n": "c_n",
+    "mu_t": "mu_t", "mu_n": "mu_n", "lookahead": "lookahead", "gamma_law": "gamma_law",
+    "gamma_rate": "gamma_rate", "integrator": "integrator", "friction": "friction",
+    "regularize": "regularize",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # exit status 2 with a one-line message, as argparse does, no traceback
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    from snake_mj.paths import PATHS
+
+    p = _Parser(prog="python -m snake_mj.run", description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--path", choices=sorted(PATHS), help="desired path (default: slope, Sec. 8)")
+    p.add_argument("--heading-law", choices=HEADING_LAW_NAMES,
+                   help="pd: saturated PD on phi0 (default, converges); paper: eqs. (32), (34), (40) as "
+                        "written; zero: phi0 = 0")
+    p.add_argument("--regularize", action="store_true", default=None,
+                   help="paper law: floor |sum beta| and clip phi0 instead of stopping (not the paper's law)")
+    p.add_argument("--duration", type=float, help="simulated time [s] (default 200)")
+    p.add_argument("--n-links", type=int, help="number of links N (default 4)")
+    p.add_argument("--timestep", type=float, help="physics timestep [s] (default 0.001)")
+    p.add_argument("--control-period", type=float, help="controller period [s] (default 0.001)")
+    p.add_argument("--integrator", choices=("rk4", "euler", "implicit", "implicitfast"))
+    p.add_argument("--friction", choices=("stage", "held", "native"),
+                   help="how friction is evaluated (default stage: every integrator stage)")
+    p.add_argument("--c-t", type=float, help="tangential viscous friction c_t [N s/m] (default 1)")
+    p.add_argument("--c-n", type=float, help="normal viscous friction c_n [N s/m] (default 20)")
+    p.add_argument("--mu-t", type=float, help="tangential Coulomb coefficient (default 0)")
+    p.add_argument("--mu-n", type=float, help="normal Coulomb coefficient (default 0)")
+    p.add_argument("--lookahead", type=float, help="look-ahead distance Delta [m] (default 0.5)")
+    p.add_argument("--gamma-law", choices=GAMMA_LAWS, help="path variable law (default lookahead)")
+    p.add_argument("--gamma-rate", type=float, help="d gamma/dt for --gamma-law rate")
+    p.add_argument("--config", metavar="FILE", help="TOML scenario; flags override it")
+    p.add_argument("--save", metavar="PATH", help="recording file (default runs/<path>.rrd)")
+    p.add_argument("--no-save", action="store_true", help="do not write a recording")
+    p.add_argument("--spawn", action="store_true", help="stream to a live Rerun viewer")
+    p.add_argument("--record-rate", type=float, default=100.0,
+                   help="samples per second of simulated time in the recording (default 100; at most "
+                        "the control rate)")
+    p.add_argument("--summary-json", metavar="PATH", help="write the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary on stdout")
+    return p
+
+
+def _scenario(args) -> Scenario:
+    base = Scenario.from_toml(args.config) if args.config else Scenario()
+    overrides = {f: getattr(args, flag) for flag, f in _FLAG_FIELDS.items()
+                 if getattr(args, flag) is not None}
+    return Scenario.from_dict(overrides, base=base)
+
+
+def _check_writable(path: Path, what: str) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(what, str(path), f"a writable file path ({exc.strerror})") from None
+    if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ParameterError(what, str(path), "a writable file path")
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when stderr is a terminal)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.start = time.perf_counter()
+
+    def __call__(self, t: float, duration: float) -> None:
+        if not self.enabled:
+            return
+        frac = min(1.0, t / duration)
+        wall = time.perf_counter() - self.start
+        bar = "#" * int(30 * frac)
+        rtf = t / wall if wall > 0 else math.inf
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:7.2f} s  {rtf:6.1f}x real time")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def summarize(traj, duration: float) -> dict:
+    """Final and last-quarter errors, times and the real-time factor of a ``Trajectory``."""
+    n = len(traj)
+    sim_time = float(traj.t[-1]) if n else 0.0
+    quarter = slice(3 * n // 4, None) if n else slice(0, 0)
+
+    def stat(fn, x):
+        x = x[np.isfinite(x)]
+        return float(fn(x)) if x.size else None
+
+    e, he = traj.cross_track, traj.heading_error
+    return {
+        "status": traj.status,
+        "message": traj.message,
+        "details": {k: float(v) for k, v in traj.details.items()},
+        "duration_requested": duration,
+        "simulated_time": sim_time,
+        "wall_time": traj.wall_time,
+        "real_time_factor": sim_time / traj.wall_time if traj.wall_time > 0 else None,
+        "final_cross_track": stat(lambda x: x[-1], e),
+        "final_heading_error": stat(lambda x: x[-1], he),
+        "last_quarter_max_abs_cross_track": stat(lambda x: np.abs(x).max(), e[quarter]),
+        "last_quarter_mean_abs_cross_track": stat(lambda x: np.abs(x).mean(), e[quarter]),
+        "last_quarter_mean_abs_heading_error": stat(lambda x: np.abs(x).mean(), he[quarter]),
+        "final_cm": traj.cm[-1].tolist() if n else None,
+    }
+
+
+def _print_summary(s: dict, save: Path | None) -> None:
+    def f(x, unit):
+        return "n/a" if x is None else f"{x:.4g} {unit}"
+
+    print(f"status: {s['status']}" + (f" ({s['message']})" if s["message"] else ""))
+    print(f"simulated {f(s['simulated_time'], 's')} in {f(s['wall_time'], 's')} wall "
+          f"({f(s['real_time_factor'], 'x real time')})")
+    print(f"cross-track error: final {f(s['final_cross_track'], 'm')}, last quarter max |e| "
+          f"{f(s['last_quarter_max_abs_cross_track'], 'm')}, mean |e| "
+          f"{f(s['last_quarter_mean_abs_cross_track'], 'm')}")
+    print(f"heading error: final {f(s['final_heading_error'], 'rad')}, last quarter mean |e| "
+          f"{f(s['last_quarter_mean_abs_heading_error'], 'rad')}")
+    if save is not None:
+        print(f"recording: {save}  (view: rerun {save})")
+
+
+def _diagnostic(traj) -> str:
+    lines = [f"run stopped early: {traj.status}: {traj.message}"]
+    d = traj.details
+    if "sum_beta" in d:
+        lines.append(f"  at t = {d.get('t', math.nan):.4f} s: sum(beta) = {d['sum_beta']:.4g}, demanded phi0 = "
+                     f"{d.get('phi0_demanded', math.nan):.4g} rad, sigma = {d.get('sigma', math.nan):.4g}, "
+                     f"f_N = {d.get('f_N', math.nan):.4g}")
+        lines.append("  the paper's law (32)/(40) divides by k_p*sum(beta), which is 0 in the straight shape "
+                     "and changes sign along the gait; see README ('The paper's heading law').")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # before or after the loop (inside it, simulate keeps the data)
+        print("interrupted before the run could start or finish; any recording written is closed",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        scenario = _scenario(args)
+        save = None
+        if not args.no_save:
+            save = Path(args.save) if args.save else Path("runs") / f"{scenario.path}.rrd"
+            _check_writable(save, "--save")
+        if args.summary_json:
+            _check_writable(Path(args.summary_json), "--summary-json")
+        record_every = _record_every(args.record_rate, scenario.control_period)
+    except ParameterError as exc:
+        parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
+
+    from snake_mj.paths import make_path  # noqa: F401  (validated above)
+    from snake_mj.recording import Recorder
+
+    params = scenario.params()
+    path = scenario.make_path()
+    polyline = _path_polyline(path, scenario)
+    progress = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
+    recorder = None
+    if save is not None or args.spawn:
+        recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
+                            path_polyline=polyline, save=save, spawn=args.spawn, geometry_every=4)
+    try:
+        traj = scenario.simulate(recorder=recorder, sample_every=record_every, progress=progress)
+    finally:
+        progress.close()
+        if recorder is not None:
+            recorder.close()
+    summary = summarize(traj, scenario.duration)
+    summary["recording"] = str(save) if save is not None else None
+    summary["scenario"] = scenario.to_dict()
+    if args.summary_json:
+        Path(args.summary_json).write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    if traj.status in ("controller_fault", "diverged"):
+        print(_diagnostic(traj), file=sys.stderr)
+    elif traj.status == "interrupted":
+        print(f"interrupted: {traj.message}; the recording keeps the run so far", file=sys.stderr)
+    if not args.quiet:
+        _print_summary(summary, save)
+    return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(traj.status, EXIT_STOPPED)
+
+
+def _record_every(rate: float, control_period: float) -> int:
+    """Control samples per recorded sample for ``rate`` recorded samples per simulated second."""
+    from snake_mj.params import check_positive
+
+    rate = check_positive("--record-rate", rate)
+    if rate > 1.0 / control_period * (1 + 1e-9):
+        raise ParameterError("--record-rate", rate, f"a rate > 0 and <= the control rate "
+                             f"{1.0 / control_period:g} Hz")
+    return max(1, int(round(1.0 / (rate * control_period))))
+
+
+def _path_polyline(path, scenario: Scenario) -> np.ndarray:
+    """Enough of the path to cover the start and what the snake can reach (about 0.2 m/s)."""
+    start = path.project(np.asarray(path.point(0.0)) - [scenario.initial_error_x, scenario.initial_error_y])
+    reach = 0.2 * scenario.duration + 5.0
+    g0 = min(start, 0.0) - 5.0 / path.arc_speed(0.0)
+    g1 = path.lookahead(max(start, 0.0), reach)
+    return path.polyline(g0, g1, 2000)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""The command line, end to end: scenario, recording contract, bad input, faults, interruption."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snake_mj import rrd
+from snake_mj.run import main
+
+ROOT = Path(__file__).resolve().parent.parent
+CONTRACT = ["signals/cm", "signals/heading", "signals/heading_error", "signals/cross_track",
+            "signals/joints/q", "signals/joints/q_ref", "signals/phi0", "signals/torque",
+            "world/snake", "world/path", "world/cm"]
+
+
+def _cli(*args, cwd, timeout=300, **kwargs):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "snake_mj.run", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
+
+
+def test_short_slope_run_writes_the_contract(tmp_path):
+    out = tmp_path / "run.rrd"
+    summary = tmp_path / "summary.json"
+    code = main(["--path", "slope", "--duration", "3", "--save", str(out), "--summary-json",
+                 str(summary), "--quiet", "--record-rate", "1000"])
+    assert code == 0
+    assert rrd.verify(out)
+    assert set(CONTRACT) <= rrd.entities(out)
+    assert rrd.has_blueprint(out)
+    t, cm = rrd.read_series(out, "signals/cm")
+    assert t[0] == 0.0 and t[-1] == pytest.approx(3.0) and cm.shape == (3001, 2)
+    assert np.allclose(cm[0], [-3.0, -2.0])           # p(0) = p_d(0) - (3, 2)
+    _, q = rrd.read_series(out, "signals/joints/q")
+    _, q_ref = rrd.read_series(out, "signals/joints/q_ref")
+    assert q.shape == q_ref.shape == (3001, 3)
+    _, tau = rrd.read_series(out, "signals/torque")
+    assert np.isfinite(tau).all()
+    s = json.loads(summary.read_text())
+    assert s["status"] == "completed" and s["simulated_time"] == pytest.approx(3.0)
+    assert s["final_cm"] == pytest.approx(cm[-1].tolist())
+
+
+def test_record_rate_decimates_the_recording_not_the_run(tmp_path):
+    out = tmp_path / "r.rrd"
+    assert main(["--duration", "1", "--save", str(out), "--quiet", "--record-rate", "50"]) == 0
+    t, _ = rrd.read_series(out, "signals/heading")
+    assert np.allclose(np.diff(t), 0.02)
+
+
+def test_paper_law_stops_cleanly_with_a_diagnostic(tmp_path):
+    out = tmp_path / "paper.rrd"
+    r = _cli("--heading-law", "paper", "--duration", "5", "--save", str(out), cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "sum(beta)" in r.stderr and "t = 0.0000 s" in r.stderr
+    assert rrd.verify(out)
+    t, cm = rrd.read_series(out, "signals/cm")
+    assert t.size >= 1 and np.isfinite(cm).all()
+
+
+def test_paper_law_regularized_runs_and_says_so(tmp_path):
+    code = main(["--heading-law", "paper", "--regularize", "--duration", "1", "--no-save", "--quiet"])
+    assert code == 0
+
+
+@pytest.mark.parametrize("args,name", [
+    (["--n-links", "1"], "n_links"), (["--duration", "0"], "duration"),
+    (["--duration", "nan"], "duration"), (["--duration", "inf"], "duration"),
+    (["--timestep", "-1e-3"], "timestep"), (["--c-t", "-1"], "c_t"), (["--c-n", "nan"], "c_n"),
+    (["--lookahead", "0"], "lookahead"), (["--path", "spiral"], "path"),
+    (["--heading-law", "magic"], "heading-law"), (["--mu-n", "-0.5"], "mu_n"),
+    (["--duration", "0.0015"], "duration"), (["--record-rate", "5000"], "record-rate"),
+])
+def test_bad_input_exits_2_with_a_message(args, name, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(args + ["--no-save", "--quiet"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert name in err and "Traceback" not in err
+
+
+def test_bad_config_files(tmp_path, capsys):
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text("duration = 1.0\nwarp_factor = 9\n")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("duration = = 1\n")
+    wrong_type = tmp_path / "type.toml"
+    wrong_type.write_text('duration = "long"\n')
+    for path, word in ((unknown, "warp_factor"), (broken, "TOML"), (tmp_path / "missing.toml", "config"),
+                       (wrong_type, "duration")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--config", str(path), "--no-save", "--quiet"])
+        assert exc.value.code == 2
+        assert word in capsys.readouterr().err
+
+
+def test_config_file_and_flag_override(tmp_path):
+    cfg = tmp_path / "s.toml"
+    cfg.write_text('path = "circle"\nduration = 0.5\nn_links = 5\nc_n = 10.0\n')
+    summary = tmp_path / "s.json"
+    assert main(["--config", str(cfg), "--duration", "0.2", "--no-save", "--quiet",
+                 "--summary-json", str(summary)]) == 0
+    s = json.loads(summary.read_text())
+    assert s["scenario"]["path"] == "circle" and s["scenario"]["n_links"] == 5
+    assert s["scenario"]["c_n"] == 10.0 and s["simulated_time"] == pytest.approx(0.2)
+
+
+def test_unwritable_save_path(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for target in (blocker / "sub" / "run.rrd", tmp_path):
+        with pytest.raises(SystemExit) as exc:
+            main(["--save", str(target), "--duration", "0.1", "--quiet"])
+        assert exc.value.code == 2
+        assert "--save" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_the_recording(tmp_path):
+    out = tmp_path / "int.rrd"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "snake_mj.run", "--duration", "500", "--save",
+                             str(out), "--quiet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and (not out.exists() or out.stat().st_size < 60000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert rrd.verify(out)
+    t, _ = rrd.read_series(out, "signals/cm")
+    assert 0 < t[-1] < 500
+
+
+@pytest.mark.slow
+def test_default_slope_run_converges(tmp_path):
+    """Issue: over the last quarter of the default run the CM stays within 0.1 m of the path and the
+    mean |theta~| is below 0.1 rad, as read from the recording."""
+    out = tmp_path / "slope.rrd"
+    assert main(["--path", "slope", "--save", str(out), "--quiet"]) == 0
+    t, e = rrd.read_series(out, "signals/cross_track")
+    _, he = rrd.read_series(out, "signals/heading_error")
+    assert t[-1] == pytest.approx(200.0)
+    last = t >= 0.75 * t[-1]
+    assert np.abs(e[last]).max() < 0.1
+    assert np.abs(he[last]).mean() < 0.1
+    # and the cross-track error is measured against the path itself: the CM lies on it
+    _, cm = rrd.read_series(out, "signals/cm")
+    from snake_mj.paths import Slope
+
+    path = Slope()
+    dist = [abs(path.cross_track(p)[1]) for p in cm[last][::50]]
+    assert max(dist) < 0.1 and not math.isnan(max(dist))
