@@ -9,12 +9,12 @@
 
 from controllers.gait import JointGains, Serpenoid, joint_law
 from controllers.guidance import ConstantRate, LineOfSight, Lookahead
-from controllers.heading import (HeadingLawSingular, PaperHeadingLaw, ReferenceFilter,
+from controllers.heading import (HeadingLawSingular, Offset, PaperHeadingLaw, ReferenceFilter,
                                  SaturatedHeadingPD, ZeroOffset, make_heading_law, wrap_angle)
 from controllers.path_following import ControlInfo, GaitController, PathFollowingController
 from controllers.pfl import PFLTerms, pfl_terms
 
 __all__ = ["ConstantRate", "ControlInfo", "GaitController", "HeadingLawSingular", "JointGains",
-           "LineOfSight", "Lookahead", "PFLTerms", "PaperHeadingLaw", "PathFollowingController",
+           "LineOfSight", "Lookahead", "Offset", "PFLTerms", "PaperHeadingLaw", "PathFollowingController",
            "ReferenceFilter", "SaturatedHeadingPD", "Serpenoid", "ZeroOffset", "joint_law",
            "make_heading_law", "pfl_terms", "wrap_angle"]
