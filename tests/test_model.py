@@ -1,5 +1,6 @@
 """The MJCF model built from parameters: structure, names, inertia, and the committed file."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -62,8 +63,9 @@ def test_paper_inertia_is_used_as_stated():
 def test_committed_model_equals_builder():
     committed = (ROOT / "models" / "snake4.xml").read_text()
     assert committed == build_spec(SnakeParams(), timestep=1e-3, integrator="rk4").to_xml()
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "write_models.py"), "--check"],
-                         capture_output=True, text=True, cwd=ROOT)
+                         capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
 
 
