@@ -138,7 +138,13 @@ class PaperHeadingLaw:
     theta_d' and theta_d'' come from filter (37) driven by theta_d; phi0_new' and phi0_new'' from filter
     (37) driven by phi0_new, both with omega_n, zeta and Omega_f(0) = [u(0), 0] (Sec. 8). The joint law
     receives q_ref = S + phi0_new and the filtered derivatives. theta~ uses the unfiltered theta_d,
-    theta~' = theta_d' (filtered) - theta_bar'.
+    theta~' = theta_d' (filtered) - theta_bar' (the paper obtains theta_d' only through the filter), so
+    theta~' is not exactly the time derivative of theta~ while the filter lags.
+
+    Note that substituting (40) into (31) does not give the paper's (41b)-(42): eq. (40) also scales
+    sigma, and by (33) Phi enters with the opposite sign; where the law is neither clipped nor floored
+    the closed loop is theta_bar'' = k_e A_S + (1 - 2 k_e) sigma - Phi_f, k_e = eps / (1 + eps)
+    (measured to 2e-13 in ``snake_mj.ultimate_bound``).
 
     Guard: if |sum beta| < ``sum_beta_min`` or |phi0_new| > ``phi0_bound`` the law raises
     ``HeadingLawSingular`` with t, sum beta and the demanded phi0. With ``regularize=True`` it instead
