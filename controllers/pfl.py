@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 __all__ = ["PFLTerms", "pfl_terms"]
 
@@ -45,18 +44,19 @@ class PFLTerms:
 
 
 def pfl_terms(dynamics) -> PFLTerms:
-    """PFL terms (eqs. 19-23) from a ``snake_mj.Dynamics`` (M, h, index sets, heading weights)."""
-    a, u = dynamics.actuated, dynamics.unactuated
+    """PFL terms (eqs. 19-23) from a ``snake_mj.Dynamics`` (M, h, index sets, heading weights).
+
+    M_uu is 3x3 and well conditioned (its diagonal holds N m, N m and the chain's inertia), so its
+    inverse is formed once and reused for the four products.
+    """
+    ix_aa, ix_au, ix_uu = dynamics.blocks
     M, h, w = dynamics.mass_matrix, dynamics.bias, dynamics.heading_weights
-    M_uu = M[np.ix_(u, u)]
-    M_au = M[np.ix_(a, u)]
-    chol = cho_factor(M_uu)
-    # M_uu^{-1} [M_ua | h_u | w_u] in one solve
-    sol = cho_solve(chol, np.column_stack([M_au.T, h[u], w[u]]))
-    n_a = a.size
-    inv_ua, inv_h, inv_w = sol[:, :n_a], sol[:, n_a], sol[:, n_a + 1]
-    schur = M[np.ix_(a, a)] - M_au @ inv_ua
-    offset = h[a] - M_au @ inv_h
-    f_n = -float(w[u] @ inv_h)
-    beta = w[a] - M_au @ inv_w
-    return PFLTerms(schur=schur, offset=offset, f_n=f_n, beta=beta)
+    a, u = dynamics.actuated, dynamics.unactuated
+    M_au = M[ix_au]
+    M_uu_inv = np.linalg.inv(M[ix_uu])
+    G = M_au @ M_uu_inv                       # M_au M_uu^{-1}
+    h_u, w_u = h[u], w[u]
+    return PFLTerms(schur=M[ix_aa] - G @ M_au.T,
+                    offset=h[a] - G @ h_u,
+                    f_n=-float(w_u @ (M_uu_inv @ h_u)),
+                    beta=w[a] - G @ w_u)

@@ -46,13 +46,25 @@ def link_kinematics(data: mujoco.MjData, idx: SnakeIndex, root_body: int
     v_i (N, 2) is the world velocity of link i's CM: d.cvel is the spatial velocity [w; v] of each body
     expressed at the subtree CM of the root body, so v_i = v + w x (xipos_i - subtree_com_root).
     """
-    b = idx.bodies
-    xmat = data.xmat[b]
+    b = _rows(idx.bodies)
     cvel = data.cvel[b]
     r = data.xipos[b, :2] - data.subtree_com[root_body, :2]
     wz = cvel[:, 2]
-    v = cvel[:, 3:5] + wz[:, None] * np.stack([-r[:, 1], r[:, 0]], axis=1)
+    v = np.empty((r.shape[0], 2))
+    v[:, 0] = cvel[:, 3] - wz * r[:, 1]
+    v[:, 1] = cvel[:, 4] + wz * r[:, 0]
+    xmat = data.xmat[b]
     return xmat[:, 0], xmat[:, 3], v
+
+
+def _rows(ids: np.ndarray):
+    """A slice selecting the same rows as ``ids`` when they are evenly spaced (views are cheaper)."""
+    if ids.size > 1:
+        step = int(ids[1] - ids[0])
+        if step != 0 and np.array_equal(ids, ids[0] + step * np.arange(ids.size)):
+            stop = int(ids[-1]) + step
+            return slice(int(ids[0]), stop if stop >= 0 else None, step)
+    return ids
 
 
 class LinkFriction:
@@ -74,19 +86,24 @@ class LinkFriction:
                 b = int(model.body_parentid[b])
         self._ancestry = anc
         self._coulomb = params.has_coulomb
+        self._rows = _rows(self.idx.bodies)
         self._mg_mu = params.link_mass * params.gravity * np.array([params.mu_t, params.mu_n])
 
     def link_forces(self, cos: np.ndarray, sin: np.ndarray, v: np.ndarray) -> np.ndarray:
         """World friction forces F_i (N, 2) on the link CMs (eqs. 12-15)."""
         p = self.params
-        vt = cos * v[:, 0] + sin * v[:, 1]      # eq. 14: R^T v
-        vn = -sin * v[:, 0] + cos * v[:, 1]
-        ft = -p.c_t * vt
-        fn = -p.c_n * vn
-        if self._coulomb:
-            ft = ft - self._mg_mu[0] * smooth_sign(vt, p.coulomb_smoothing)
-            fn = fn - self._mg_mu[1] * smooth_sign(vn, p.coulomb_smoothing)
-        return np.stack([cos * ft - sin * fn, sin * ft + cos * fn], axis=1)  # eq. 15: R f
+        vx, vy = v[:, 0], v[:, 1]
+        vt = cos * vx + sin * vy      # eq. 14: (v_t, v_n) = R^T v
+        vn = cos * vy - sin * vx
+        ft = vt * -p.c_t              # eq. 13
+        fn = vn * -p.c_n
+        if self._coulomb:             # eq. 12, smooth sign
+            ft -= self._mg_mu[0] * smooth_sign(vt, p.coulomb_smoothing)
+            fn -= self._mg_mu[1] * smooth_sign(vn, p.coulomb_smoothing)
+        out = np.empty_like(v)
+        out[:, 0] = cos * ft - sin * fn   # eq. 15: R f
+        out[:, 1] = sin * ft + cos * fn
+        return out
 
     def evaluate(self, data: mujoco.MjData) -> np.ndarray:
         """F_i (N, 2) at the state whose position and velocity stages ``data`` holds."""
@@ -96,10 +113,11 @@ class LinkFriction:
     def apply(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Overwrite the links' rows of ``xfrc_applied`` with the friction at the current stage."""
         forces = self.evaluate(data)
-        rows = data.xfrc_applied[self.idx.bodies]
-        rows[:] = 0.0
+        rows = data.xfrc_applied[self._rows]
+        rows[:, 2:] = 0.0
         rows[:, :2] = forces
-        data.xfrc_applied[self.idx.bodies] = rows
+        if not isinstance(self._rows, slice):   # fancy indexing copied: write back
+            data.xfrc_applied[self._rows] = rows
         return forces
 
     def generalized(self, data: mujoco.MjData, forces: np.ndarray) -> np.ndarray:
@@ -108,8 +126,7 @@ class LinkFriction:
         The Jacobian column of dof j at point x is cdof_lin_j + cdof_ang_j x (x - subtree_com_root)
         for every dof j that is an ancestor of the body; this evaluates all of them at once.
         """
-        b = self.idx.bodies
-        r = data.xipos[b, :2] - data.subtree_com[self.root_body, :2]
+        r = data.xipos[self._rows, :2] - data.subtree_com[self.root_body, :2]
         moment = r[:, 0] * forces[:, 1] - r[:, 1] * forces[:, 0]  # z of r x F
         f_sum = self._ancestry @ forces          # (nv, 2)
         m_sum = self._ancestry @ moment          # (nv,)

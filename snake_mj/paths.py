@@ -53,6 +53,8 @@ __all__ = ["Path", "Slope", "Straight", "Circle", "Sine", "PATHS", "make_path"]
 
 def _gamma_array(name: str, gamma) -> np.ndarray:
     """γ as a float array (any shape); ParameterError if not finite real numbers."""
+    if type(gamma) is float and math.isfinite(gamma):   # the common scalar case, cheaply
+        return np.asarray(gamma)
     try:
         arr = np.asarray(gamma, dtype=float)
     except (TypeError, ValueError):
@@ -64,6 +66,9 @@ def _gamma_array(name: str, gamma) -> np.ndarray:
 
 def _point2(name: str, value) -> np.ndarray:
     """A finite 2-vector (x, y) as a float array of shape (2,)."""
+    if (type(value) is np.ndarray and value.shape == (2,) and value.dtype == np.float64
+            and math.isfinite(value[0]) and math.isfinite(value[1])):   # the common case, cheaply
+        return value
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -275,12 +280,12 @@ class Slope(_ConstantSpeedPath):
                 raise ParameterError(name, value, "a finite non-zero number")
             object.__setattr__(self, name, x)
 
-    @property
+    @cached_property
     def _direction(self) -> np.ndarray:
         """dp_d/dγ = (1/κ1, 1/κ2)."""
         return np.array([1.0 / self.kappa_1, 1.0 / self.kappa_2])
 
-    @property
+    @cached_property
     def _speed(self) -> float:
         return float(np.hypot(1.0 / self.kappa_1, 1.0 / self.kappa_2))
 
@@ -337,7 +342,7 @@ class Straight(_ConstantSpeedPath):
         d = np.asarray(self.direction)
         return d / np.linalg.norm(d)
 
-    @property
+    @cached_property
     def _speed(self) -> float:
         return 1.0
 
@@ -385,7 +390,7 @@ class Circle(_ConstantSpeedPath):
         object.__setattr__(self, "center", _pair_field("center", self.center))
         object.__setattr__(self, "radius", check_positive("radius", self.radius))
 
-    @property
+    @cached_property
     def _speed(self) -> float:
         return 1.0
 

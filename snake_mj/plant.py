@@ -44,6 +44,12 @@ class Dynamics:
     actuated: np.ndarray
     unactuated: np.ndarray
     heading_weights: np.ndarray
+    blocks: tuple = ()
+
+    def __post_init__(self) -> None:
+        if not self.blocks:  # index tuples of the (a, a), (a, u) and (u, u) blocks of M
+            a, u = self.actuated, self.unactuated
+            object.__setattr__(self, "blocks", (np.ix_(a, a), np.ix_(a, u), np.ix_(u, u)))
 
 
 class Plant:
@@ -62,8 +68,11 @@ class Plant:
         #: head front end minus CM = sum_j a_j e(theta_j), a_j = l (2j - 1) / N  (from eqs. 3, 5)
         self._tip_coeff = l * (2 * j - 1) / n
         self._z_over_n = np.arange(1, n) / n
+        #: theta = tail_sums @ q + theta_N (eq. 1): tail_sums[i, t] = 1 for t >= i (0-based)
+        self._tail_sums = np.triu(np.ones((n, n - 1)))
         self.heading_weights = self.idx.heading_weights(model.nv)
-        self._mass = np.zeros((model.nv, model.nv))
+        a, u = self.idx.joint_dof, self.idx.root_dof
+        self._blocks = (np.ix_(a, a), np.ix_(a, u), np.ix_(u, u))
 
     # -- state conversion (pure kinematics, no MuJoCo call) ---------------------------------------
     def set_state(self, state: SnakeState) -> None:
@@ -82,26 +91,30 @@ class Plant:
         d.qpos[idx.joint_qpos] = state.joint_angles
         d.qvel[idx.joint_dof] = state.joint_rates
 
-    def state_arrays(self) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, float, np.ndarray]:
-        """(cm, heading, q, cm_velocity, heading_rate, q_dot) from qpos/qvel (eqs. 1, 2, 5, 7)."""
+    def state_arrays(self) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, float, np.ndarray,
+                                    np.ndarray]:
+        """(cm, heading, q, cm_velocity, heading_rate, q_dot, theta) from qpos/qvel (eqs. 1, 2, 5, 7).
+
+        theta (N,) are the link angles. theta_i = theta_N + sum_{t >= i} q_t is linear in (theta_N, q), as
+        are the rates, so one precomputed matrix gives both.
+        """
         idx, d = self.idx, self.data
         x, y, theta_n = d.qpos[idx.root_qpos]
         xd, yd, theta_n_dot = d.qvel[idx.root_dof]
         q = d.qpos[idx.joint_qpos]
         qd = d.qvel[idx.joint_dof]
-        heading = theta_n + self._z_over_n @ q
-        heading_rate = theta_n_dot + self._z_over_n @ qd
-        theta = link_angles(heading, q)
-        theta_dot = link_angles(heading_rate, qd)
+        theta = self._tail_sums @ q + theta_n
+        theta_dot = self._tail_sums @ qd + theta_n_dot
         c, s = np.cos(theta), np.sin(theta)
         a = self._tip_coeff
-        cm = np.array([x - a @ c, y - a @ s])
-        cm_vel = np.array([xd + (a * s) @ theta_dot, yd - (a * c) @ theta_dot])
-        return cm, float(heading), q.copy(), cm_vel, float(heading_rate), qd.copy()
+        ac, as_ = a * c, a * s
+        cm = np.array([x - ac.sum(), y - as_.sum()])
+        cm_vel = np.array([xd + as_ @ theta_dot, yd - ac @ theta_dot])
+        return (cm, float(theta.mean()), q, cm_vel, float(theta_dot.mean()), qd, theta)
 
     def state(self) -> SnakeState:
         """The current state in the paper's coordinates."""
-        cm, heading, q, cmv, hr, qd = self.state_arrays()
+        cm, heading, q, cmv, hr, qd, _ = self.state_arrays()
         return SnakeState(cm=cm, heading=heading, joint_angles=q, cm_velocity=cmv, heading_rate=hr,
                           joint_rates=qd)
 
@@ -123,4 +136,4 @@ class Plant:
         mujoco.mj_fullM(m, d, mass)
         return Dynamics(mass_matrix=mass, bias=d.qfrc_bias - tau_f, friction=tau_f,
                         actuated=self.idx.joint_dof, unactuated=self.idx.root_dof,
-                        heading_weights=self.heading_weights)
+                        heading_weights=self.heading_weights, blocks=self._blocks)

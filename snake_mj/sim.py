@@ -211,7 +211,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         with context:
             for k in range(n_ticks + 1):
                 t = k * control_period
-                cm, heading, q, cmv, hr, qd = plant.state_arrays()
+                cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
                 obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
                 fault = None
                 try:
@@ -224,7 +224,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
                 finite = bool(np.isfinite(tau).all())
                 if k % sample_every == 0 or k == n_ticks or not finite:
                     r = buf.rows
-                    _store_state(buf, t, cm, heading, q, cmv, hr, qd)
+                    _store_state(buf, t, cm, heading, q, cmv, hr, qd, theta)
                     a["torques"][r] = tau
                     info = getattr(controller, "last", None) if fault is None else None
                     if info is not None:
@@ -276,12 +276,12 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     return Trajectory(**buf.trimmed(), status=status, message=message, details=details, wall_time=wall)
 
 
-def _store_state(buf: _Buffers, t, cm, heading, q, cmv, hr, qd) -> None:
+def _store_state(buf: _Buffers, t, cm, heading, q, cmv, hr, qd, theta) -> None:
     a, r = buf.a, buf.rows
     a["t"][r], a["cm"][r], a["heading"][r] = t, cm, heading
     a["joint_angles"][r], a["cm_velocity"][r] = q, cmv
     a["heading_rate"][r], a["joint_rates"][r] = hr, qd
-    a["link_angles"][r] = link_angles(heading, q)
+    a["link_angles"][r] = theta
 
 
 def _warned(d: mujoco.MjData) -> str:
