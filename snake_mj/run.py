@@ -123,7 +123,7 @@ class _Progress:
 def summarize(traj, duration: float) -> dict:
     """Final and last-quarter errors, times and the real-time factor of a ``Trajectory``."""
     n = len(traj)
-    sim_time = float(traj.t[-1]) if n else 0.0
+    sim_time = max(float(traj.t[-1]) if n else 0.0, float(traj.details.get("t", 0.0)))
     quarter = slice(3 * n // 4, None) if n else slice(0, 0)
 
     def stat(fn, x):

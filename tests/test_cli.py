@@ -161,3 +161,16 @@ def test_default_slope_run_converges(tmp_path):
     path = Slope()
     dist = [abs(path.cross_track(p)[1]) for p in cm[last][::50]]
     assert max(dist) < 0.1 and not math.isnan(max(dist))
+
+
+def test_diverging_run_stops_with_a_message_and_keeps_the_recording(tmp_path):
+    cfg = tmp_path / "div.toml"
+    cfg.write_text("k_p = 1e7\nk_d = 1e4\nduration = 5.0\n")   # far too stiff for a 1 ms period
+    out = tmp_path / "div.rrd"
+    r = _cli("--config", str(cfg), "--save", str(out), "--summary-json", str(tmp_path / "s.json"),
+             cwd=tmp_path)
+    assert r.returncode == 3
+    assert "diverged" in r.stderr and "Traceback" not in r.stderr
+    assert rrd.verify(out)
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["status"] == "diverged" and 0 < s["simulated_time"] < 5.0
