@@ -39,4 +39,8 @@
     <general name="motor_2" joint="joint_2"/>
     <general name="motor_3" joint="joint_3"/>
   </actuator>
+
+  <custom>
+    <numeric name="snake_friction" size="8" data="1 4 1 1 20 0 0 0.001"/>
+  </custom>
 </mujoco>

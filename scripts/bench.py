@@ -53,7 +53,7 @@ from snake_mj.plant import Dynamics  # noqa: E402
 from snake_mj.scenario import Scenario  # noqa: E402
 
 LINKS = (4, 8, 16, 32)
-FRICTIONS = ("stage", "native")
+FRICTIONS = ("stage", "actuators")
 
 
 def _best(fn, repeats: int) -> float:
@@ -100,7 +100,7 @@ def section_bare(steps: int, repeats: int) -> dict:
     models = {"snake4.xml": mujoco.MjModel.from_xml_path(str(xml))}
     for n in LINKS:
         models[f"N={n}"] = build_model(SnakeParams(n_links=n))
-        models[f"N={n} native"] = build_model(SnakeParams(n_links=n), native_friction=True)
+        models[f"N={n} native"] = build_model(SnakeParams(n_links=n), friction_actuators=True)
     for name, m in models.items():
         out[name] = {"python_loop_us": bare_python_us(m, steps, repeats),
                      "c_loop_us": bare_c_us(m, steps, repeats), "nu": m.nu, "nv": m.nv,
@@ -172,7 +172,7 @@ def section_batch(n_sim: int, duration: float, threads: tuple[int, ...], repeats
     initial = [SnakeState.straight(4, cm=rng.uniform(-3, 3, 2), heading=rng.uniform(-math.pi, math.pi))
                for _ in range(n_sim)]
     steps = round(duration / base.timestep)
-    model = build_model(SnakeParams(), native_friction=True)
+    model = build_model(SnakeParams(), friction_actuators=True)
     none, acc = mujoco.mjtStage.mjSTAGE_NONE, mujoco.mjtStage.mjSTAGE_ACC
 
     def closed(nthread, **kwargs):
@@ -284,7 +284,7 @@ def section_accuracy(duration: float) -> dict:
     ref = simulate_reference(scenario.params(), lambda t, s: ctrl(t, _ReferenceObservation(model, s)),
                              duration, scenario.initial_state(), scenario.control_period)
     ref_wall = time.perf_counter() - t0
-    for friction in ("stage", "native"):
+    for friction in ("stage", "actuators"):
         traj = scenario.replace(friction=friction).simulate()
         out[f"closed loop (paper scenario) N=4 {friction}"] = {
             "cm_error_m": float(np.abs(traj.cm - ref.cm).max()),
@@ -443,7 +443,7 @@ def section_profile(duration: float, number: int) -> dict:
                                       "not_wrapped": missing}
 
     # isolated timings of the 3x3 solve and of the alternatives
-    m = build_model(SnakeParams(), native_friction=True)
+    m = build_model(SnakeParams(), friction_actuators=True)
     d = _moving_state(m)
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))

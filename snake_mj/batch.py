@@ -1,12 +1,12 @@
 """Many paper scenarios in lockstep: ``mujoco.batch.Batch`` with the controller vectorised over the batch.
 
 ``simulate_batch(scenarios, duration)`` steps B snakes at once and returns a ``BatchTrajectory`` whose
-arrays are (B, T, ...). It computes what ``Scenario.simulate()`` with ``friction="native"`` computes,
+arrays are (B, T, ...). It computes what ``Scenario.simulate()`` with ``friction="actuators"`` computes,
 snake by snake (``tests/test_batch.py`` checks it to 1e-9), but:
 
 * the physics runs in MuJoCo's batch API: C threads, no Python between the integrator stages. The batch
   refuses Python callbacks, so friction (eqs. 10-16) comes from the velocity actuators that
-  ``build_model(..., native_friction=True)`` adds (``drag_t_i``, ``drag_n_i`` at the link CMs, ctrl = 0);
+  ``build_model(..., friction_actuators=True)`` adds (``drag_t_i``, ``drag_n_i`` at the link CMs, ctrl = 0);
   MuJoCo evaluates them at every RK4 stage. ``mujoco.rollout`` does not fit: it is open loop, and a
   Python control callback would serialise it on the GIL.
 * the controller is one numpy computation over the B snakes per control period, with the same equations
@@ -365,8 +365,9 @@ def _check_supported(s: Scenario) -> None:
         raise ParameterError("mu_t" if s.mu_t > 0.0 else "mu_n", s.mu_t if s.mu_t > 0.0 else s.mu_n,
                              "0 in the batch (its friction is MuJoCo's viscous velocity actuators)")
     if s.friction == "held":
-        raise ParameterError("friction", s.friction, "'stage' or 'native' in the batch (it always "
-                             "evaluates friction inside MuJoCo at every integrator stage)")
+        raise ParameterError("friction", s.friction, "'auto', 'native', 'stage' or 'actuators' in the "
+                             "batch (it always evaluates friction inside MuJoCo at every integrator "
+                             "stage, with velocity actuators)")
 
 
 def _normalise(scenarios) -> tuple[list[Scenario], list[SnakeState]]:
@@ -456,7 +457,7 @@ def simulate_batch(scenarios, duration: float | None = None, record_every: int =
     models: dict[SnakeParams, mujoco.MjModel] = {}
     for p in params:
         if p not in models:
-            m = build_model(p, timestep=timestep, integrator=integrator, native_friction=True)
+            m = build_model(p, timestep=timestep, integrator=integrator, friction_actuators=True)
             m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # as snake_mj.sim
             models[p] = m
     model = models[params[0]]

@@ -12,8 +12,9 @@ C-infinity, within 1 % of sgn(v) for |v| > 2.65 v_s, and lets a fixed-step integ
 (a discontinuous sign would not). The world force is F_i = R(theta_i) f (eq. 15) and acts at the link CM,
 which is where MuJoCo applies ``xfrc_applied``; its generalized force is tau_f = sum_i J_i^T F_i (eq. 16).
 
-Accuracy: a force computed once and held over an RK4 step makes the scheme first order. The reference
-path therefore evaluates the friction at every integrator stage: ``StageFriction`` is called by MuJoCo's
+Accuracy: a force computed once and held over an RK4 step makes the scheme first order. The Python
+path therefore evaluates the friction at every integrator stage (``snake_mj.native`` does the same in
+compiled C, the default when it is built): ``StageFriction`` is called by MuJoCo's
 control callback, which ``mj_forward`` runs after the velocity stage, i.e. 4 times per RK4 step, and it
 *overwrites* the links' rows of ``xfrc_applied`` each time (never accumulates). MuJoCo's callbacks are
 process-global; ``stage_friction`` installs one dispatcher and routes each call to the friction of the
@@ -152,6 +153,11 @@ def stage_friction(data: mujoco.MjData, friction: LinkFriction):
     """
     with _registry_lock:
         current = mujoco.get_mjcb_control()
+        from snake_mj import native  # here: native imports this module
+
+        if native.is_active():
+            raise RuntimeError("the native (C) friction callback is active "
+                               "(snake_mj.native.native_friction); mjcb_control is process-global")
         if current is not None and current is not _dispatch:
             raise RuntimeError("another mjcb_control callback is installed; snake_mj needs it for friction")
         if id(data) in _registry:

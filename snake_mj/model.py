@@ -16,10 +16,17 @@ Mapping between the paper's robot (Sec. 2) and MuJoCo (see ``shared/CONVENTIONS.
   friction model (``snake_mj.friction``). Masses and inertias are explicit: the paper's J is used as
   stated (it is not the rod value m (2l)^2 / 12); only Izz enters planar motion, the other two principal
   moments are set equal to it so that the triangle inequality holds.
-* Optional ``native_friction``: two ``velocity`` actuators per link on the site ``cm_i`` at the link CM
+* Optional ``friction_actuators``: two ``velocity`` actuators per link on the site ``cm_i`` at the link CM
   (``drag_t_i`` along the link, kv = c_t; ``drag_n_i`` normal to it, kv = c_n; ctrl fixed at 0) make MuJoCo
   produce exactly f_t = -c_t v_t, f_n = -c_n v_n (eq. 13) at every integrator stage. This is the fast path;
   the reference path writes the same forces into ``xfrc_applied`` (``snake_mj.friction``).
+* The custom numeric ``snake_friction`` (``FRICTION_NUMERIC``) carries the friction law (eqs. 10-16) for
+  the native C callback (``snake_mj.native``), which reads its parameters from the model it is called
+  with: ``[format, N, first_body, c_t, c_n, m g mu_t, m g mu_n, v_s]`` (``friction_numeric``). The link
+  bodies are the N consecutive body ids ``first_body .. first_body + N - 1``; this builder adds link N,
+  N-1, ..., 1 as bodies 1, 2, ..., N (head first), so ``first_body = 1``. It is left out of models built
+  with ``friction_actuators=True``: their velocity actuators already model the friction, and the callback
+  would apply it twice.
 """
 
 from __future__ import annotations
@@ -31,8 +38,8 @@ import numpy as np
 
 from snake_mj.params import ParameterError, SnakeParams, check_positive
 
-__all__ = ["INTEGRATORS", "SnakeIndex", "build_spec", "build_model", "link_name", "joint_name",
-           "motor_name"]
+__all__ = ["FRICTION_NUMERIC", "FRICTION_NUMERIC_FORMAT", "INTEGRATORS", "SnakeIndex", "build_spec",
+           "build_model", "friction_numeric", "link_name", "joint_name", "motor_name"]
 
 #: Integrators accepted by name (MuJoCo's enum names without the prefix, lower case).
 INTEGRATORS = {
@@ -43,6 +50,11 @@ INTEGRATORS = {
 }
 
 ROOT_JOINTS = ("root_x", "root_y", "root_yaw")
+
+#: Name of the custom numeric holding the friction law for the native callback (see module docstring).
+FRICTION_NUMERIC = "snake_friction"
+#: Layout version of that numeric; snake_mj/_cfriction.c accepts exactly this one.
+FRICTION_NUMERIC_FORMAT = 1
 
 
 def link_name(i: int) -> str:
@@ -60,6 +72,17 @@ def motor_name(i: int) -> str:
     return f"motor_{i}"
 
 
+def friction_numeric(params: SnakeParams, first_body: int = 1) -> list[float]:
+    """Data of the ``snake_friction`` numeric: [format, N, first_body, c_t, c_n, m g mu_t, m g mu_n, v_s].
+
+    m g mu is computed as ``snake_mj.friction.LinkFriction`` does ((m g) mu), so both paths use the same
+    numbers to the last bit.
+    """
+    mg = params.link_mass * params.gravity
+    return [float(FRICTION_NUMERIC_FORMAT), float(params.n_links), float(first_body), params.c_t,
+            params.c_n, mg * params.mu_t, mg * params.mu_n, params.coulomb_smoothing]
+
+
 def _integrator(name: str) -> mujoco.mjtIntegrator:
     try:
         return INTEGRATORS[str(name).lower()]
@@ -68,14 +91,15 @@ def _integrator(name: str) -> mujoco.mjtIntegrator:
 
 
 def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, integrator: str = "rk4",
-               native_friction: bool = False) -> mujoco.MjSpec:
+               friction_actuators: bool = False) -> mujoco.MjSpec:
     """The MjSpec of the snake described by ``params``.
 
     Args:
         params: the robot.
         timestep: physics timestep [s].
         integrator: one of ``INTEGRATORS``.
-        native_friction: add the velocity actuators that model viscous friction (eq. 13) inside MuJoCo.
+        friction_actuators: add the velocity actuators that model viscous friction (eq. 13) inside MuJoCo
+            (and leave out the ``snake_friction`` numeric of the C callback, which would double it).
     """
     if not isinstance(params, SnakeParams):
         raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
@@ -112,7 +136,7 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
     for i in range(1, n):
         spec.add_actuator(name=motor_name(i), target=joint_name(i),
                           trntype=mujoco.mjtTrn.mjTRN_JOINT, gear=[1, 0, 0, 0, 0, 0])
-    if native_friction:
+    if friction_actuators:
         for i in range(1, n + 1):
             for suffix, axis, kv in (("t", [1, 0, 0], params.c_t), ("n", [0, 1, 0], params.c_n)):
                 act = spec.add_actuator(name=f"drag_{suffix}_{i}", target=f"cm_{i}",
@@ -120,6 +144,9 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
                 # velocity actuator: force = kv (ctrl - velocity) with ctrl = 0
                 act.set_to_velocity(kv=kv)
                 act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    else:
+        # links were added head first as the first bodies of the model: link_N is body 1
+        spec.add_numeric(name=FRICTION_NUMERIC, data=friction_numeric(params, first_body=1))
     return spec
 
 

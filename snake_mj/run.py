@@ -23,6 +23,7 @@ import numpy as np
 
 from snake_mj.params import ParameterError
 from snake_mj.scenario import GAMMA_LAWS, HEADING_LAW_NAMES, Scenario
+from snake_mj.sim import FRICTION_MODES
 
 __all__ = ["main", "summarize"]
 
@@ -60,8 +61,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--timestep", type=float, help="physics timestep [s] (default 0.001)")
     p.add_argument("--control-period", type=float, help="controller period [s] (default 0.001)")
     p.add_argument("--integrator", choices=("rk4", "euler", "implicit", "implicitfast"))
-    p.add_argument("--friction", choices=("stage", "held", "native"),
-                   help="how friction is evaluated (default stage: every integrator stage)")
+    p.add_argument("--friction", choices=FRICTION_MODES,
+                   help="how friction reaches MuJoCo (default auto: the compiled callback at every "
+                        "integrator stage if built, else the Python one; see snake_mj.sim)")
     p.add_argument("--c-t", type=float, help="tangential viscous friction c_t [N s/m] (default 1)")
     p.add_argument("--c-n", type=float, help="normal viscous friction c_n [N s/m] (default 20)")
     p.add_argument("--mu-t", type=float, help="tangential Coulomb coefficient (default 0)")

@@ -84,7 +84,7 @@ class Scenario:
     timestep: float = 1e-3           # physics timestep [s]
     control_period: float = 1e-3     # controller period [s] (1 kHz)
     integrator: str = "rk4"
-    friction: str = "stage"          # "stage", "held" or "native" (see snake_mj.sim)
+    friction: str = "auto"           # "auto", "native", "stage", "held", "actuators" (snake_mj.sim)
 
     def __post_init__(self) -> None:
         choices = {"path": tuple(PATHS), "gamma_law": GAMMA_LAWS, "heading_law": HEADING_LAW_NAMES,

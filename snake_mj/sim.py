@@ -6,14 +6,17 @@ timestep by default) at t_k = k * control_period and its torques are held until 
 (zero-order hold, like a digital controller). The control period is part of the model: a torque held for
 1 ms is not the same input as a continuous one.
 
-Friction (eqs. 10-16) is evaluated in one of three ways (``friction=``):
+Friction (eqs. 10-16) is written into ``xfrc_applied`` at every integrator stage (4 per RK4 step), so the
+integrator keeps its order. ``friction=`` chooses how:
 
-* ``"stage"`` (default): written into ``xfrc_applied`` at every integrator stage (4 per RK4 step), so the
-  integrator keeps its order.
-* ``"held"``: written into ``xfrc_applied`` once before each physics step and held over it. This is first
-  order in the timestep with RK4; it exists to measure that error, not for production runs.
-* ``"native"``: MuJoCo velocity actuators at the link CMs produce the same viscous forces inside the engine
-  (viscous friction only; a fast path, tested against ``"stage"``).
+* ``"native"``: by the compiled C control callback (``snake_mj.native``), no Python in the loop.
+* ``"stage"``: by the Python ``snake_mj.friction.LinkFriction`` in MuJoCo's control callback; the plain
+  reference the native one is tested against.
+* ``"auto"`` (default): ``"native"`` when the compiled library is available, else ``"stage"``.
+* ``"held"``: computed once before each physics step and held over it. This is first order in the
+  timestep with RK4; it exists to measure that error, not for production runs.
+* ``"actuators"``: MuJoCo velocity actuators at the link CMs produce the same viscous forces inside the
+  engine (viscous friction only; the route ``snake_mj.batch`` uses, tested against ``"stage"``).
 
 A controller is any callable ``(t, state) -> torques`` of shape (N-1,) in the paper's convention
 (positive tau_i drives q_i positive). ``state`` is an ``Observation``: a ``SnakeState`` that can also answer
@@ -37,6 +40,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from snake_mj import native
 from snake_mj.faults import ControllerFault
 from snake_mj.friction import stage_friction
 from snake_mj.model import build_model
@@ -44,9 +48,9 @@ from snake_mj.params import ParameterError, SnakeParams, check_int, check_positi
 from snake_mj.plant import Dynamics, Plant
 from snake_mj.state import SnakeState, link_angles, link_positions, params_match_state
 
-__all__ = ["FRICTION_MODES", "Observation", "Trajectory", "simulate", "check_period"]
+__all__ = ["FRICTION_MODES", "Observation", "Trajectory", "check_period", "resolve_friction", "simulate"]
 
-FRICTION_MODES = ("stage", "held", "native")
+FRICTION_MODES = ("auto", "native", "stage", "held", "actuators")
 
 _WARNINGS = [w for w in mujoco.mjtWarning.__members__.values() if w != mujoco.mjtWarning.mjNWARNING]
 
@@ -122,6 +126,19 @@ class Trajectory:
         return link_positions(self.cm, self.link_angles, half_length)
 
 
+def resolve_friction(friction: str) -> str:
+    """The friction mode ``friction`` stands for ("auto" -> "native" if the C library loads, else "stage");
+    ParameterError for an unknown mode or an unavailable native library."""
+    if friction not in FRICTION_MODES:
+        raise ParameterError("friction", friction, f"one of {', '.join(FRICTION_MODES)}")
+    if friction == "auto":
+        return "native" if native.available() else "stage"
+    if friction == "native" and not native.available():
+        raise ParameterError("friction", friction, f"'stage' (the native library is unavailable: "
+                             f"{native.why_unavailable()})")
+    return friction
+
+
 def check_period(duration: float, period: float, name: str = "duration", of: str = "timestep") -> int:
     """Number of whole periods in ``duration``; ParameterError unless it is a whole number."""
     ratio = duration / period
@@ -151,7 +168,7 @@ class _Buffers:
 
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
-             friction: str = "stage", recorder=None, sample_every: int = 1, progress=None,
+             friction: str = "auto", recorder=None, sample_every: int = 1, progress=None,
              model: mujoco.MjModel | None = None) -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds.
 
@@ -163,7 +180,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         timestep: physics timestep [s].
         control_period: controller period [s], a whole number of timesteps (default: ``timestep``).
         integrator: "rk4" (default), "euler", "implicit" or "implicitfast".
-        friction: "stage" (default), "held" or "native"; see the module docstring.
+        friction: "auto" (default), "native", "stage", "held" or "actuators"; see the module docstring.
         recorder: optional ``snake_mj.recording.Recorder``; gets each sample as it is computed.
         sample_every: keep (and record) every ``sample_every``-th control instant, and the last one;
             the controller still runs at every control period. 1 (default) keeps all; a larger value
@@ -183,15 +200,14 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     substeps = check_period(control_period, timestep, "control_period", "timestep")
     sample_every = check_int("sample_every", sample_every, 1)
     n_ticks = check_period(duration, control_period, "duration", "control period")
-    if friction not in FRICTION_MODES:
-        raise ParameterError("friction", friction, f"one of {', '.join(FRICTION_MODES)}")
-    if friction == "native" and params.has_coulomb:
-        raise ParameterError("friction", friction, "'stage' or 'held' when Coulomb friction is on")
+    friction = resolve_friction(friction)
+    if friction == "actuators" and params.has_coulomb:
+        raise ParameterError("friction", friction, "'native', 'stage' or 'held' when Coulomb friction is on")
     initial = initial if initial is not None else SnakeState.straight(params.n_links)
     params_match_state(params, initial)
     if model is None:
         model = build_model(params, timestep=timestep, integrator=integrator,
-                            native_friction=friction == "native")
+                            friction_actuators=friction == "actuators")
     plant = Plant(params, model)
     m, d = plant.model, plant.data
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # let divergence show, not reset
@@ -206,7 +222,12 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     status, message, details = "completed", "", {}
     progress_every = max(1, n_ticks // 100)
     started = time.perf_counter()
-    context = stage_friction(d, fr) if friction == "stage" else contextlib.nullcontext()
+    if friction == "stage":
+        context = stage_friction(d, fr)
+    elif friction == "native":
+        context = native.native_friction(m)
+    else:
+        context = contextlib.nullcontext()
     try:
         with context:
             for k in range(n_ticks + 1):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controllers.pfl import pfl_terms
-from snake_mj import Plant, SnakeParams, SnakeState, build_model, simulate
+from snake_mj import Plant, SnakeParams, SnakeState, build_model, native, simulate
 from snake_mj.reference import ReferenceModel, simulate_reference
 from tests.conftest import random_state
 
@@ -22,32 +22,39 @@ def open_loop(t, state):
     return 0.05 * np.sin(6 * np.pi / 5 * t + np.arange(state.joint_angles.size) * 2 * np.pi / 9)
 
 
-def _errors(params, duration, friction="stage"):
+MODES = ["stage"] + (["native"] if native.available() else [])
+
+
+def _errors(params, duration, modes=("stage",)):
+    """Max CM and heading error of MuJoCo (each friction mode) against the reference."""
     init = SnakeState.straight(params.n_links)
     ref = simulate_reference(params, open_loop, duration, init, control_period=1e-3)
-    sim = simulate(params, open_loop, duration, init, 1e-3, friction=friction)
-    assert np.array_equal(sim.t, ref.t)
-    return np.abs(sim.cm - ref.cm).max(), np.abs(sim.heading - ref.heading).max()
+    out = {}
+    for mode in modes:
+        sim = simulate(params, open_loop, duration, init, 1e-3, friction=mode)
+        assert np.array_equal(sim.t, ref.t)
+        out[mode] = (np.abs(sim.cm - ref.cm).max(), np.abs(sim.heading - ref.heading).max())
+    return out if len(modes) > 1 else out[modes[0]]
 
 
 def test_short_run_agrees_with_reference():
-    cm, heading = _errors(SnakeParams(n_links=4), 2.0)
-    assert cm < CM_TOL * 1e-3 and heading < HEADING_TOL * 1e-3  # far inside the requirement
+    for cm, heading in _errors(SnakeParams(n_links=4), 2.0, MODES + ["auto"]).values():
+        assert cm < CM_TOL * 1e-3 and heading < HEADING_TOL * 1e-3  # far inside the requirement
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [3, 4, 8])
 @pytest.mark.parametrize("friction", [dict(c_t=1.0, c_n=20.0), dict(c_t=0.5, c_n=5.0)])
 def test_ten_seconds_agree_with_reference(n, friction):
-    cm, heading = _errors(SnakeParams(n_links=n, **friction), 10.0)
-    assert cm < CM_TOL and heading < HEADING_TOL
+    for cm, heading in _errors(SnakeParams(n_links=n, **friction), 10.0, MODES + ["auto"]).values():
+        assert cm < CM_TOL and heading < HEADING_TOL
 
 
 def test_friction_held_over_a_step_is_measurably_worse():
     """Why friction is evaluated at every RK4 stage: holding it over the step is first order."""
     p = SnakeParams(n_links=4, c_t=0.5, c_n=5.0)
-    staged = _errors(p, 2.0, "stage")
-    held = _errors(p, 2.0, "held")
+    staged = _errors(p, 2.0, ("stage",))
+    held = _errors(p, 2.0, ("held",))
     assert held[0] > 100 * staged[0]
 
 

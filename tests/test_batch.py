@@ -1,8 +1,8 @@
 """The batch (snake_mj.batch) against the plain single-run path it vectorises.
 
 The fast paths are checked against the slow ones, one link at a time:
-friction="stage" (Python at every RK4 stage) == friction="native" (MuJoCo's velocity actuators), and
-Scenario.simulate(friction="native") == simulate_batch, snake by snake.
+friction="stage" (Python at every RK4 stage) == friction="actuators" (MuJoCo's velocity actuators), and
+Scenario.simulate(friction="actuators") == simulate_batch, snake by snake.
 """
 
 import math
@@ -26,7 +26,7 @@ def _paper_scenarios(duration=2.0):
             for k, (x, y) in enumerate(ERRORS)]
 
 
-def _single(scenario, friction="native", duration=None):
+def _single(scenario, friction="actuators", duration=None):
     """The plain path: simulate() with PathFollowingController(Slope(), SaturatedHeadingPD(), Lookahead)."""
     ctrl = PathFollowingController(Slope(scenario.kappa_1, scenario.kappa_2),
                                    SaturatedHeadingPD(scenario.pd_k_p, scenario.pd_k_d, scenario.phi0_max),
@@ -45,7 +45,7 @@ def _assert_same(batch, b, single, names=("cm", "heading", "joint_angles"), tol=
 
 @pytest.mark.parametrize("n", [4, 8])
 def test_sparse_mass_matrix_scatter_equals_mj_fullM(rng, n):
-    m = build_model(SnakeParams(n_links=n), native_friction=True)
+    m = build_model(SnakeParams(n_links=n), friction_actuators=True)
     d = mujoco.MjData(m)
     d.qpos[:] = rng.uniform(-1, 1, m.nq)
     mujoco.mj_forward(m, d)
@@ -58,7 +58,7 @@ def test_sparse_mass_matrix_scatter_equals_mj_fullM(rng, n):
 def test_native_friction_single_run_equals_stage_friction():
     """The engine's velocity actuators give the same closed-loop run as Python friction at every stage."""
     for scenario in _paper_scenarios()[:2]:
-        stage, native = _single(scenario, "stage"), _single(scenario, "native")
+        stage, native = _single(scenario, "stage"), _single(scenario, "actuators")
         assert stage.completed and native.completed
         for name in ("cm", "heading", "joint_angles", "torques"):
             err = np.abs(getattr(stage, name) - getattr(native, name)).max()
@@ -97,7 +97,7 @@ def test_one_scenario_from_many_initial_states(rng):
               for _ in range(3)]
     batch = simulate_batch((base, states))
     for b, state in enumerate(states):
-        single = simulate(base.params(), base.make_controller(), 0.5, state, friction="native")
+        single = simulate(base.params(), base.make_controller(), 0.5, state, friction="actuators")
         _assert_same(batch, b, single)
 
 
@@ -110,7 +110,7 @@ def test_scenarios_may_differ_in_physics_gait_gains_and_guidance():
                  Scenario(duration=0.5, path="straight", initial_error_x=-1.0, initial_error_y=1.0)]
     batch = simulate_batch(scenarios)
     for b, scenario in enumerate(scenarios):
-        single = scenario.replace(friction="native").simulate()
+        single = scenario.replace(friction="actuators").simulate()
         _assert_same(batch, b, single, ("cm", "heading", "joint_angles", "phi0", "cross_track"))
     assert np.all(batch.phi0[3] == 0.0)  # heading_law = "zero"
 

@@ -92,7 +92,7 @@ def test_bad_params_name_the_field(field, value):
 
 def test_native_friction_actuators():
     p = SnakeParams(n_links=3)
-    m = build_model(p, native_friction=True)
+    m = build_model(p, friction_actuators=True)
     assert m.nu == 2 + 2 * 3
     assert m.actuator("drag_n_2").gainprm[0] == pytest.approx(p.c_n)
     with pytest.raises(ParameterError):

@@ -1,0 +1,82 @@
+"""Build the optional native friction library snake_mj/_cfriction.c; all metadata is in pyproject.toml.
+
+The library is plain C loaded with ctypes (``snake_mj.native``), not a Python extension module: it
+includes only MuJoCo's headers (found in the installed ``mujoco`` wheel, which ``[build-system]
+requires`` brings into the isolated build environment), calls no mj_* function, and so links against
+neither libmujoco nor libpython. It is built as a setuptools ``Extension`` anyway because that is what
+puts a compiled file into the wheel, into an editable install and, with ``build_ext --inplace``, into
+the source tree, with the platform's compiler and flags. Two deviations from a Python extension:
+no ``PyInit_`` function is required or exported (``get_export_symbols``), and a failed build is not
+an error: the package then installs without it and falls back to Python friction (``OptionalBuildExt``).
+
+    python setup.py build_ext --inplace    # development build into snake_mj/
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+from setuptools.errors import BaseError, CCompilerError, CompileError, ExecError, LinkError, PlatformError
+
+SOURCE = os.path.join("snake_mj", "_cfriction.c")
+EXPORTS = ["snake_friction_cb", "snake_friction_check", "snake_friction_mj_version",
+           "snake_friction_format", "snake_friction_size", "snake_friction_source_hash"]
+BUILD_ERRORS = (BaseError, CCompilerError, CompileError, ExecError, LinkError, PlatformError, OSError)
+
+
+def mujoco_include_dir() -> str | None:
+    """mujoco/include of the installed mujoco package (located without importing it), or None."""
+    spec = importlib.util.find_spec("mujoco")
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        include = os.path.join(location, "include")
+        if os.path.isfile(os.path.join(include, "mujoco", "mujoco.h")):
+            return include
+    return None
+
+
+def warn(message: str) -> None:
+    print(f"WARNING (snake-mj): {message}\nsnake-mj is installed without the native friction library; "
+          "snake_mj.native.why_unavailable() explains how to build it.", file=sys.stderr)
+
+
+class OptionalBuildExt(build_ext):
+    """build_ext for a plain C library whose build may fail without failing the install."""
+
+    def get_export_symbols(self, ext):
+        return ext.export_symbols  # no PyInit_<name>: this is not a Python module
+
+    def run(self):
+        include = mujoco_include_dir()
+        if include is None:
+            warn("the MuJoCo C headers (mujoco/include/mujoco/mujoco.h of the mujoco wheel) were not found")
+            return
+        for ext in self.extensions:
+            ext.include_dirs.append(include)
+        try:
+            super().run()
+        except BUILD_ERRORS as exc:  # e.g. no compiler at all (raised before any extension is built)
+            warn(f"building the native friction library failed: {exc}")
+
+    def build_extension(self, ext):
+        if self.compiler.compiler_type == "unix":
+            # same rounding as numpy (no fused multiply-add), exports only the marked functions
+            ext.extra_compile_args = ["-O2", "-ffp-contract=off", "-fvisibility=hidden"]
+            ext.libraries = ["m"]
+        with open(SOURCE, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+        ext.define_macros = [("SNAKE_FRICTION_SOURCE_HASH", f'"{digest}"')]
+        try:
+            super().build_extension(ext)
+        except BUILD_ERRORS as exc:
+            warn(f"building {ext.name} from {SOURCE} failed: {exc}")
+
+
+setup(
+    ext_modules=[Extension("snake_mj._cfriction", sources=[SOURCE], export_symbols=EXPORTS)],
+    cmdclass={"build_ext": OptionalBuildExt},
+)

@@ -1,0 +1,245 @@
+"""Link friction (eqs. 10-16) as a native MuJoCo control callback, compiled C with no Python in the loop.
+
+``snake_mj/_cfriction.c`` implements exactly ``snake_mj.friction.LinkFriction.apply`` (viscous and
+smooth-sign Coulomb friction written into the link rows of ``xfrc_applied``) as an ``mjcb_control``
+callback, which MuJoCo calls at every integrator stage (4 times per RK4 step). It reads its parameters
+from the model it is called with (the custom numeric ``snake_friction`` that ``build_spec`` writes, see
+``snake_mj.model``), so several snake models in one process, or in several threads, each get their own
+friction; models without that numeric get no force.
+
+Usage::
+
+    from snake_mj import native
+    if native.available():
+        with native.native_friction(model):
+            for _ in range(steps):
+                mujoco.mj_step(model, data)
+    else:
+        print(native.why_unavailable())
+
+The library is compiled when the package is installed (``pip install .``; setup.py, optional: without a C
+compiler the install still succeeds and this module reports why it is unavailable). From a source tree,
+build it in place with ``python setup.py build_ext --inplace`` (or ``pip install -e .``). When the source
+tree shadows an installed snake-mj (e.g. tests run from the repository root), the installed copy of the
+library is used. A library is refused unless it was compiled against the MuJoCo headers of the version
+running now (struct layouts change between releases) and, where ``_cfriction.c`` is beside this file,
+from that very source.
+
+MuJoCo's control callback is process-global: while ``native_friction`` is active, the Python per-stage
+friction (``snake_mj.friction.stage_friction``) cannot be, and vice versa.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import hashlib
+import importlib.machinery
+import importlib.metadata
+from pathlib import Path
+
+import mujoco
+
+from snake_mj import friction as _friction
+from snake_mj.model import FRICTION_NUMERIC, FRICTION_NUMERIC_FORMAT, link_name
+
+__all__ = ["NativeUnavailable", "available", "why_unavailable", "library_path", "check_model",
+           "native_friction", "is_active"]
+
+_STEM = "_cfriction"
+_HERE = Path(__file__).resolve().parent
+_SOURCE = _HERE / f"{_STEM}.c"
+_BUILD_HINT = ("build it with `pip install .` (or `pip install -e .`), or in place in the source tree "
+               "with `python setup.py build_ext --inplace` (needs a C compiler)")
+
+# status codes of snake_friction_check (see _cfriction.c)
+_STATUS = {
+    1: f"it has no custom numeric {FRICTION_NUMERIC!r} (built by something other than "
+       "snake_mj.model.build_spec, or with friction_actuators=True whose velocity actuators already model "
+       "the friction)",
+    2: f"its {FRICTION_NUMERIC!r} numeric has the wrong size",
+    3: f"its {FRICTION_NUMERIC!r} numeric has an unknown format (expected {FRICTION_NUMERIC_FORMAT})",
+    4: f"its {FRICTION_NUMERIC!r} numeric names link bodies outside the model",
+    5: f"its {FRICTION_NUMERIC!r} numeric has a negative or non-finite coefficient, or v_s <= 0",
+}
+
+
+class NativeUnavailable(RuntimeError):
+    """The native friction library cannot be used; the message says why and how to fix it."""
+
+
+def _candidates() -> list[Path]:
+    """Where the library may be: beside this file, then in the installed snake-mj distribution."""
+    names = [f"{_STEM}{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
+    found = [_HERE / n for n in names]
+    try:
+        dist = importlib.metadata.distribution("snake-mj")
+        for f in dist.files or ():
+            if f.parent.name == "snake_mj" and f.name in names:
+                found.append(Path(dist.locate_file(f)).resolve())
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return found
+
+
+def _load_library(path: Path, runtime_version: int | None = None) -> ctypes.CDLL:
+    """Load and check the library at ``path``; NativeUnavailable if it must not be used."""
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise NativeUnavailable(f"cannot load {path}: {exc}; {_BUILD_HINT}") from None
+    for name, restype, argtypes in (("snake_friction_mj_version", ctypes.c_int, []),
+                                    ("snake_friction_format", ctypes.c_int, []),
+                                    ("snake_friction_size", ctypes.c_int, []),
+                                    ("snake_friction_source_hash", ctypes.c_char_p, []),
+                                    ("snake_friction_check", ctypes.c_int, [ctypes.c_void_p]),
+                                    ("snake_friction_cb", None, [ctypes.c_void_p, ctypes.c_void_p])):
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            raise NativeUnavailable(f"{path} lacks {name}(): not a snake-mj friction library, or an "
+                                    f"old one; {_BUILD_HINT}") from None
+        fn.restype, fn.argtypes = restype, argtypes
+    built = lib.snake_friction_mj_version()
+    running = mujoco.mj_version() if runtime_version is None else runtime_version
+    if built != running:
+        raise NativeUnavailable(
+            f"{path} was compiled against the headers of MuJoCo {_version_string(built)} ({built}) but "
+            f"MuJoCo {_version_string(running)} ({running}) is running; the struct layouts may differ, so "
+            f"it is refused. Reinstall snake-mj against this MuJoCo (`pip install --force-reinstall "
+            f"--no-deps --no-build-isolation .` with this mujoco installed), or {_BUILD_HINT}")
+    if lib.snake_friction_format() != FRICTION_NUMERIC_FORMAT:
+        raise NativeUnavailable(f"{path} reads the {FRICTION_NUMERIC!r} numeric in format "
+                                f"{lib.snake_friction_format()}, snake_mj.model writes format "
+                                f"{FRICTION_NUMERIC_FORMAT}; {_BUILD_HINT}")
+    if _SOURCE.is_file():
+        want = hashlib.sha256(_SOURCE.read_bytes()).hexdigest()
+        have = (lib.snake_friction_source_hash() or b"").decode()
+        if have != want:
+            raise NativeUnavailable(f"{path} was not built from {_SOURCE} as it is now (stale build); "
+                                    f"re{_BUILD_HINT}")
+    return lib
+
+
+def _version_string(v: int) -> str:
+    return f"{v // 1000000}.{v // 1000 % 1000}.{v % 1000}"
+
+
+@functools.cache
+def _load() -> tuple[ctypes.CDLL | None, Path | None, str]:
+    """(library, its path, "") or (None, None, why not). Computed once per process."""
+    reasons = []
+    seen = set()
+    for path in _candidates():
+        if path in seen or not path.is_file():
+            continue
+        seen.add(path)
+        try:
+            return _load_library(path), path, ""
+        except NativeUnavailable as exc:
+            reasons.append(str(exc))
+    if reasons:
+        return None, None, "; ".join(reasons)
+    name = f"{_STEM}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
+    return None, None, (f"the native friction library ({name}) is not in {_HERE} nor in an installed "
+                        f"snake-mj: {_BUILD_HINT}. An install that could not build it says why in a "
+                        "'WARNING (snake-mj)' line (shown by pip install -v)")
+
+
+def available() -> bool:
+    """True if the native friction callback can be used in this process."""
+    return _load()[0] is not None
+
+
+def why_unavailable() -> str:
+    """Why ``available()`` is False, and how to fix it ("" when it is available)."""
+    return _load()[2]
+
+
+def library_path() -> Path | None:
+    """The library in use (None when unavailable)."""
+    return _load()[1]
+
+
+def _library() -> ctypes.CDLL:
+    lib, _, why = _load()
+    if lib is None:
+        raise NativeUnavailable(why)
+    return lib
+
+
+def check_model(model: mujoco.MjModel) -> None:
+    """ValueError unless the callback will apply friction to ``model`` and to the right bodies.
+
+    The C side only checks that the numeric is well formed; this also checks by name that bodies
+    first .. first + N - 1 are link_N, ..., link_1 (the invariant of ``snake_mj.model.build_spec``).
+    """
+    status = _library().snake_friction_check(ctypes.c_void_p(model._address))
+    if status != 0:
+        raise ValueError(f"the native friction would not act on this model: "
+                         f"{_STATUS.get(status, f'status {status}')}")
+    data = model.numeric(FRICTION_NUMERIC).data
+    n, first = int(data[1]), int(data[2])
+    names = [model.body(first + k).name for k in range(n)]
+    expected = [link_name(n - k) for k in range(n)]
+    if names != expected:
+        raise ValueError(f"the {FRICTION_NUMERIC!r} numeric says bodies {first}..{first + n - 1} are the "
+                         f"links {expected}, but they are {names}")
+
+
+_users = 0  # native_friction contexts currently active (guarded by snake_mj.friction._registry_lock)
+
+
+def _callback():
+    return _library().snake_friction_cb
+
+
+def _is_ours(cb) -> bool:
+    if cb is None or not isinstance(cb, ctypes._CFuncPtr):
+        return False
+    return ctypes.cast(cb, ctypes.c_void_p).value == ctypes.cast(_callback(), ctypes.c_void_p).value
+
+
+def is_active() -> bool:
+    """True while the native friction callback is installed as MuJoCo's control callback."""
+    return available() and _is_ours(mujoco.get_mjcb_control())
+
+
+@contextlib.contextmanager
+def native_friction(*models: mujoco.MjModel):
+    """Within this context, MuJoCo applies the native friction at every integrator stage of every model.
+
+    The callback is process-global: it acts on every model stepped in the process (from any thread)
+    that carries the ``snake_friction`` numeric, with that model's own parameters, and on no other.
+    ``models`` (any number) are checked first with ``check_model``. Contexts may be nested or held by
+    several threads at once; the callback is removed when the last one exits.
+
+    Raises:
+        NativeUnavailable: the library cannot be used (``why_unavailable()`` says why).
+        ValueError: a given model would not get the friction (see ``check_model``).
+        RuntimeError: another control callback is installed, e.g. the Python per-stage friction of
+            ``snake_mj.friction.stage_friction``.
+    """
+    global _users
+    cb = _callback()
+    for model in models:
+        check_model(model)
+    # the same lock as stage_friction, so that checking and installing are atomic against it too
+    with _friction._registry_lock:
+        current = mujoco.get_mjcb_control()
+        if current is not None and not _is_ours(current):
+            what = ("the Python per-stage friction (snake_mj.friction.stage_friction)"
+                    if current is getattr(_friction, "_dispatch", object()) else repr(current))
+            raise RuntimeError(f"another mjcb_control callback is installed ({what}); the native friction "
+                               "needs it")
+        if current is None:
+            mujoco.set_mjcb_control(cb)
+        _users += 1
+    try:
+        yield
+    finally:
+        with _friction._registry_lock:
+            _users -= 1
+            if _users == 0 and _is_ours(mujoco.get_mjcb_control()):
+                mujoco.set_mjcb_control(None)
