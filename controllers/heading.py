@@ -122,7 +122,7 @@ class SaturatedHeadingPD:
 
     def __call__(self, ctx) -> Offset:
         demand = self.k_p * ctx.heading_error - self.k_d * ctx.heading_rate
-        return Offset(-float(np.clip(demand, -self.phi0_max, self.phi0_max)), phi0_demanded=-demand)
+        return Offset(-min(max(demand, -self.phi0_max), self.phi0_max), phi0_demanded=-demand)
 
 
 @dataclass

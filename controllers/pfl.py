@@ -47,16 +47,27 @@ def pfl_terms(dynamics) -> PFLTerms:
     """PFL terms (eqs. 19-23) from a ``snake_mj.Dynamics`` (M, h, index sets, heading weights).
 
     M_uu is 3x3 and well conditioned (its diagonal holds N m, N m and the chain's inertia), so its
-    inverse is formed once and reused for the four products.
+    inverse is formed once, by cofactors, and reused for the four products.
     """
     ix_aa, ix_au, ix_uu = dynamics.blocks
     M, h, w = dynamics.mass_matrix, dynamics.bias, dynamics.heading_weights
     a, u = dynamics.actuated, dynamics.unactuated
     M_au = M[ix_au]
-    M_uu_inv = np.linalg.inv(M[ix_uu])
+    M_uu_inv = _inv_spd3(M[ix_uu]) if len(u) == 3 else np.linalg.inv(M[ix_uu])
     G = M_au @ M_uu_inv                       # M_au M_uu^{-1}
     h_u, w_u = h[u], w[u]
     return PFLTerms(schur=M[ix_aa] - G @ M_au.T,
                     offset=h[a] - G @ h_u,
                     f_n=-float(w_u @ (M_uu_inv @ h_u)),
                     beta=w[a] - G @ w_u)
+
+
+def _inv_spd3(m: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite 3x3 matrix by cofactors (cheaper than LAPACK here)."""
+    (a, b, c), (_, d, e), (_, _, f) = m.tolist()
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * A + b * B + c * C
+    if not det > 0.0:
+        raise np.linalg.LinAlgError(f"M_uu is not positive definite (det = {det})")
+    D, E, F = a * f - c * c, b * c - a * e, a * d - b * b
+    return np.array([[A, B, C], [B, D, E], [C, E, F]]) / det

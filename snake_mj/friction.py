@@ -40,14 +40,15 @@ def smooth_sign(v: np.ndarray, scale: float) -> np.ndarray:
     return np.tanh(np.asarray(v) / scale)
 
 
-def link_kinematics(data: mujoco.MjData, idx: SnakeIndex, root_body: int
+def link_kinematics(data: mujoco.MjData, idx: SnakeIndex, root_body: int, rows=None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(cos theta_i, sin theta_i, v_i) of links 1..N from MuJoCo's position and velocity stages.
 
     v_i (N, 2) is the world velocity of link i's CM: d.cvel is the spatial velocity [w; v] of each body
     expressed at the subtree CM of the root body, so v_i = v + w x (xipos_i - subtree_com_root).
+    ``rows`` is ``idx.bodies`` or an equivalent slice (``_rows``).
     """
-    b = _rows(idx.bodies)
+    b = _rows(idx.bodies) if rows is None else rows
     cvel = data.cvel[b]
     r = data.xipos[b, :2] - data.subtree_com[root_body, :2]
     wz = cvel[:, 2]
@@ -108,7 +109,7 @@ class LinkFriction:
 
     def evaluate(self, data: mujoco.MjData) -> np.ndarray:
         """F_i (N, 2) at the state whose position and velocity stages ``data`` holds."""
-        cos, sin, v = link_kinematics(data, self.idx, self.root_body)
+        cos, sin, v = link_kinematics(data, self.idx, self.root_body, self._rows)
         return self.link_forces(cos, sin, v)
 
     def apply(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

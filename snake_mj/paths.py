@@ -53,8 +53,8 @@ __all__ = ["Path", "Slope", "Straight", "Circle", "Sine", "PATHS", "make_path"]
 
 def _gamma_array(name: str, gamma) -> np.ndarray:
     """γ as a float array (any shape); ParameterError if not finite real numbers."""
-    if type(gamma) is float and math.isfinite(gamma):   # the common scalar case, cheaply
-        return np.asarray(gamma)
+    if isinstance(gamma, float) and math.isfinite(gamma):   # the common scalar case, cheaply
+        return np.asarray(gamma, dtype=float)
     try:
         arr = np.asarray(gamma, dtype=float)
     except (TypeError, ValueError):
@@ -185,11 +185,15 @@ class Path(ABC):
     def unit_tangent(self, gamma) -> np.ndarray:
         """t̂ = (dp_d/dγ) / ‖dp_d/dγ‖, the direction of travel [-]; shape (..., 2)."""
         t = self.tangent(gamma)
+        if t.ndim == 1:   # scalar gamma: avoid the generic reduction
+            return t / math.hypot(t[0], t[1])
         return t / np.linalg.norm(t, axis=-1, keepdims=True)
 
     def normal(self, gamma) -> np.ndarray:
         """n̂, the LEFT unit normal: t̂ rotated by +90°, n̂ = (−t̂_y, t̂_x) [-]; shape (..., 2)."""
         t = self.unit_tangent(gamma)
+        if t.ndim == 1:
+            return np.array([-t[1], t[0]])
         return np.stack([-t[..., 1], t[..., 0]], axis=-1)
 
     def tangent_angle(self, gamma) -> np.ndarray | float:
@@ -297,6 +301,8 @@ class Slope(_ConstantSpeedPath):
     def tangent(self, gamma) -> np.ndarray:
         """dp_d/dγ = (1/κ1, 1/κ2) for every γ [m per unit γ]; shape (..., 2)."""
         g = _gamma_array("gamma", gamma)
+        if g.ndim == 0:
+            return self._direction.copy()
         return np.broadcast_to(self._direction, g.shape + (2,)).copy()
 
     def project(self, p, gamma_hint: float | None = None) -> float:

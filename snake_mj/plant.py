@@ -110,7 +110,8 @@ class Plant:
         ac, as_ = a * c, a * s
         cm = np.array([x - ac.sum(), y - as_.sum()])
         cm_vel = np.array([xd + as_ @ theta_dot, yd - ac @ theta_dot])
-        return (cm, float(theta.mean()), q, cm_vel, float(theta_dot.mean()), qd, theta)
+        n = theta.size
+        return (cm, float(theta.sum()) / n, q, cm_vel, float(theta_dot.sum()) / n, qd, theta)
 
     def state(self) -> SnakeState:
         """The current state in the paper's coordinates."""

@@ -220,6 +220,9 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     buf = _Buffers(n_ticks // sample_every + 2, n)
     a = buf.a
     status, message, details = "completed", "", {}
+    # MuJoCo's "Nan, Inf or huge value" checks, looked at after every control period
+    unstable = [d.warning[w] for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                       mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
     progress_every = max(1, n_ticks // 100)
     started = time.perf_counter()
     if friction == "stage":
@@ -239,6 +242,8 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
                     tau = np.asarray(controller(t, obs), dtype=float)
                 except ControllerFault as exc:
                     fault, tau = exc, np.full(n - 1, np.nan)
+                except np.linalg.LinAlgError as exc:   # e.g. a mass matrix wrecked by a blow-up
+                    fault, tau = ControllerFault(f"linear algebra failed: {exc}"), np.full(n - 1, np.nan)
                 if tau.shape != (n - 1,):
                     raise ValueError(f"controller returned torques of shape {tau.shape}, expected "
                                      f"({n - 1},)")
@@ -282,7 +287,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
                     message = f"t = {t + control_period:.4f} s: the state became non-finite"
                     details = {"t": t + control_period}
                     break
-                if k % 1000 == 999 and _warned(d):
+                if any(w.number for w in unstable) or k % 1000 == 999 and _warned(d):
                     status, message = "diverged", f"t = {t + control_period:.4f} s: {_warned(d)}"
                     details = {"t": t + control_period}
                     break
