@@ -41,6 +41,7 @@ from controllers.heading import PaperHeadingLaw
 from controllers.path_following import GaitController, HeadingContext
 from controllers.pfl import pfl_terms
 from snake_mj.params import ParameterError
+from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Scenario
 
 __all__ = ["CRITERIA", "FULL", "QUICK", "PaperLawObserver", "compute_results", "main", "render",
@@ -128,26 +129,6 @@ class PaperLawObserver:
 
 # --- runs ------------------------------------------------------------------------------------------------
 
-class _Progress:
-    """One progress line on stderr per run (only when stderr is a terminal)."""
-
-    def __init__(self, name: str, enabled: bool):
-        self.name, self.enabled = name, enabled
-        self.start = time.perf_counter()
-
-    def __call__(self, t: float, duration: float) -> None:
-        if self.enabled:
-            wall = time.perf_counter() - self.start
-            rtf = t / wall if wall > 0 else math.inf
-            sys.stderr.write(f"\r{self.name:<18} t = {t:7.2f} / {duration:g} s  ({rtf:5.1f}x real time)")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 def scenarios(quick: bool = False) -> dict[str, Scenario]:
     """The scenario of each run (the paper's Sec. 8 numbers; only the heading law and duration vary)."""
     dur = QUICK if quick else FULL
@@ -189,7 +170,7 @@ def run_all(out: Path | None, quick: bool = False, show_progress: bool | None = 
             recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
                                 path_polyline=_path_polyline(sc.make_path(), sc), save=out / f"{name}.rrd",
                                 geometry_every=geometry_every)
-        progress = _Progress(name, show_progress)
+        progress = ProgressBar(show_progress, label=f"{name:<18}")
         try:
             traj = simulate(params, _controller(name, sc), sc.duration, sc.initial_state(), sc.timestep,
                             control_period=sc.control_period, integrator=sc.integrator,
@@ -375,7 +356,11 @@ def _accessibility_claims(sc: Scenario, pd_traj, crit: dict) -> dict:
 
 
 def _theorem2_claims(runs: dict, crit: dict) -> dict:
-    from snake_mj.ultimate_bound import measure_perturbation, paper_heading_terms, ultimate_bound
+    from snake_mj.ultimate_bound import (
+        measure_perturbation,
+        paper_heading_terms,
+        ultimate_bound,
+    )
 
     out = {}
     for name in ("pd", "paper_regularized"):
@@ -608,9 +593,9 @@ def render(res: dict, figures: str = "reproduction") -> str:
         a(f"| `{name}` | {r['label']} | {fmt(r['simulated_time'])} s of {fmt(r['duration'])} s | "
           f"{r['status']} |")
     a("")
-    a(f"The `pd` run also evaluates the paper's demand (40) at every step without applying it "
-      f"(`PaperLawObserver`), for the Σβ diagnostic. The `gait` run is the joint law (29) alone "
-      f"(φ0 = 0, so the reference derivatives are exact) from the paper's initial shape.")
+    a("The `pd` run also evaluates the paper's demand (40) at every step without applying it "
+      "(`PaperLawObserver`), for the Σβ diagnostic. The `gait` run is the joint law (29) alone "
+      "(φ0 = 0, so the reference derivatives are exact) from the paper's initial shape.")
     a("")
     a("## Claims")
     a("")

@@ -16,12 +16,12 @@ import json
 import math
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from snake_mj.params import ParameterError
+from snake_mj.progress import ProgressBar
 from snake_mj.scenario import GAMMA_LAWS, HEADING_LAW_NAMES, Scenario
 from snake_mj.sim import FRICTION_MODES
 
@@ -98,28 +98,6 @@ def _check_writable(path: Path, what: str) -> None:
         raise ParameterError(what, str(path), f"a writable file path ({exc.strerror})") from None
     if path.is_dir() or not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise ParameterError(what, str(path), "a writable file path")
-
-
-class _Progress:
-    """A one-line progress bar on stderr (only when stderr is a terminal)."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self.start = time.perf_counter()
-
-    def __call__(self, t: float, duration: float) -> None:
-        if not self.enabled:
-            return
-        frac = min(1.0, t / duration)
-        wall = time.perf_counter() - self.start
-        bar = "#" * int(30 * frac)
-        rtf = t / wall if wall > 0 else math.inf
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {t:7.2f} s  {rtf:6.1f}x real time")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
 
 
 def summarize(traj, duration: float) -> dict:
@@ -208,7 +186,7 @@ def _main(argv: list[str] | None) -> int:
     params = scenario.params()
     path = scenario.make_path()
     polyline = _path_polyline(path, scenario)
-    progress = _Progress(enabled=sys.stderr.isatty() and not args.quiet)
+    progress = ProgressBar(enabled=sys.stderr.isatty() and not args.quiet)
     recorder = None
     if save is not None or args.spawn:
         recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,

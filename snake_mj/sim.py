@@ -33,7 +33,6 @@ the state becomes non-finite or MuJoCo warns (``"diverged"``), or on KeyboardInt
 from __future__ import annotations
 
 import contextlib
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -46,7 +45,7 @@ from snake_mj.friction import stage_friction
 from snake_mj.model import build_model
 from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Dynamics, Plant
-from snake_mj.state import SnakeState, link_angles, link_positions, params_match_state
+from snake_mj.state import SnakeState, link_positions, params_match_state
 
 __all__ = ["FRICTION_MODES", "Observation", "Trajectory", "check_period", "resolve_friction", "simulate"]
 

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from snake_mj import Plant, SnakeParams, SnakeState, build_model
+from snake_mj import Plant, SnakeParams, build_model
 from snake_mj.friction import smooth_sign, stage_friction
 from tests.conftest import random_state
 
