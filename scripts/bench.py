@@ -1,42 +1,67 @@
 """Speed and accuracy of snake-mj against bare MuJoCo stepping, in one run.
 
     python scripts/bench.py                    # full (a few minutes on 2 cores)
-    python scripts/bench.py --quick            # short runs, same tables (noisier)
+    python scripts/bench.py --quick            # shorter runs, same tables (noisier; well under a minute)
+    python scripts/bench.py --smoke            # tiny sizes, every section, a few seconds (for tests)
     python scripts/bench.py --json bench.json  # also write every number
+    python scripts/bench.py --skip c,e         # leave sections out (a always runs: the others need it)
+
+Friction modes (``snake_mj.sim``): "native" (the compiled C ``mjcb_control`` of ``snake_mj.native`` writes
+the friction into ``xfrc_applied`` at every RK4 stage), "stage" (the same in Python, ``LinkFriction``, at
+every stage), "held" (first order, for comparison only), "actuators" (MuJoCo velocity actuators at the link
+CMs, ``build_model(..., friction_actuators=True)``; the physics of ``snake_mj.batch``). "auto", the
+default, is "native" when the compiled library loads, else "stage".
 
 Sections:
 
-(a) bare ``mj_step`` of the same models and integrator (RK4 at 1 ms): ``models/snake4.xml`` and
-    ``build_model(SnakeParams(n_links=N))`` for N = 4, 8, 16, 32, with and without the native friction
-    actuators; from a Python loop (what ``snake_mj.sim`` pays) and from a C loop (``Batch(nsim=1).step
-    (nstep=k)``).
-(b) the closed-loop paper scenario ``Scenario(n_links=N).simulate()`` with friction "stage" and "native",
-    without and with a Rerun ``Recorder`` writing a temporary .rrd: us per control step, real-time factor,
-    ratio to bare Python-loop stepping of the same model.
-(c) ``snake_mj.batch.simulate_batch`` for B = 256 paper scenarios (N = 4): simulated steps per second
-    over all snakes, against bare ``Batch`` stepping of the same model on the same threads and against
-    bare single-thread ``mj_step`` times the number of cores.
-(d) accuracy of the default integrator (RK4, 1 ms) against ``snake_mj.reference.simulate_reference``
-    (an independent Lagrangian model integrated with DOP853 at rtol 1e-10, same zero-order hold).
-(e) a profile of the single-run closed loop (cProfile, plus isolated timings of each call per control
-    step).
+(a) bare ``mj_step`` (RK4 at 1 ms) of ``models/snake4.xml`` and of ``build_model(SnakeParams(n_links=N))``
+    for N = 4, 8, 16, 32, without friction; the same models with the C friction callback installed
+    (``snake_mj.native.native_friction(model)``) and with the Python per-stage friction
+    (``snake_mj.friction.stage_friction``); and the actuator model. From a Python loop (what
+    ``snake_mj.sim`` pays) and from a C loop (``Batch(nsim=1).step(nstep=k)``; the batch refuses Python
+    callbacks, so no C loop for the Python friction).
+(b) the closed-loop paper scenario ``Scenario(n_links=N, friction=mode).simulate()`` for the modes native,
+    stage and actuators, without recording (``sample_every=1``, the API default) and with a Rerun
+    ``Recorder`` writing a temporary .rrd at ``sample_every=10`` (what ``python -m snake_mj.run`` does at its
+    default ``--record-rate 100`` Hz, with its ``geometry_every=4``; the time includes ``Recorder.close()``),
+    once also at ``sample_every=1`` for N = 4: us per control step, real-time factor and the ratio to bare
+    Python-loop ``mj_step`` of ``models/snake4.xml`` (N = 4) or of the plain ``build_model(N)`` (other N).
+(c) ``snake_mj.batch.simulate_batch`` for B = 256 paper scenarios (N = 4) on 1 thread and on all cores:
+    simulated steps per second over all snakes, against bare ``Batch`` stepping of the same model on the
+    same threads and against bare single-thread stepping x threads (the faster of the Python and the C
+    loop of (a) for the same model: perfect scaling); and the closed loop for B = 16, 64, 256 on all cores.
+(d) accuracy against ``snake_mj.reference.simulate_reference`` (an independent Lagrangian model
+    integrated with DOP853 at rtol 1e-10, same zero-order hold): open loop for 10 s, N = 4 and 8, in the
+    default mode, the other modes and "held"; the closed-loop paper scenario for N = 4.
+(e) profile of ``Scenario().simulate()`` (N = 4) in the default mode: cProfile's top functions by tottime
+    in us per control step, an in-loop breakdown (each call of interest timed in place, as a tree), and
+    isolated timings of single calls.
 
-Times are wall-clock and best-of-repeats; on a shared machine they are noisy (the JSON records the load
-average at the start and the end).
+Targets (the issue's): the N = 4 paper scenario with recording on costs no more than 3x bare stepping of
+``models/snake4.xml`` at its integrator and timestep and runs at least 50x real time; N = 32 runs at least
+10x real time; the batch reaches at least half of bare MuJoCo stepping throughput on the same cores. They
+are checked against the default friction mode and printed as PASS/FAIL.
+
+Times are wall-clock and best-of-repeats (runs of one section are interleaved round by round, so that a
+transient load hits every variant alike); on a shared machine they are noisy: the JSON records the load
+average at the start, before each section and at the end.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
-import io
+import importlib
 import json
 import math
 import os
+import platform
 import pstats
 import sys
 import tempfile
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import mujoco
@@ -46,14 +71,51 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from controllers.pfl import pfl_terms  # noqa: E402
-from snake_mj import SnakeParams, SnakeState, build_model, simulate  # noqa: E402
+from snake_mj import SnakeParams, SnakeState, build_model, native, simulate  # noqa: E402
 from snake_mj.batch import simulate_batch  # noqa: E402
-from snake_mj.plant import Dynamics  # noqa: E402
+from snake_mj.friction import LinkFriction, stage_friction  # noqa: E402
+from snake_mj.plant import Dynamics, Plant  # noqa: E402
 from snake_mj.scenario import Scenario  # noqa: E402
+from snake_mj.sim import resolve_friction  # noqa: E402
 
-LINKS = (4, 8, 16, 32)
-FRICTIONS = ("stage", "actuators")
+SNAKE4_XML = ROOT / "models" / "snake4.xml"
+DEFAULT_MODE = resolve_friction("auto")
+CLOSED_LOOP_MODES = ("native", "stage", "actuators") if native.available() else ("stage", "actuators")
+CLI_SAMPLE_EVERY = 10   # python -m snake_mj.run: --record-rate 100 Hz at the 1 kHz control rate
+CLI_GEOMETRY_EVERY = 4  # python -m snake_mj.run: Recorder(..., geometry_every=4)
+
+# the issue's targets
+TARGET_RATIO_TO_BARE = 3.0      # N = 4, recording on: <= 3x bare mj_step of models/snake4.xml
+TARGET_RTF_N4 = 50.0            # N = 4, recording on: >= 50x real time
+TARGET_RTF_N32 = 10.0           # N = 32: >= 10x real time
+TARGET_BATCH_FRACTION = 0.5     # batch: >= half of bare MuJoCo stepping throughput on the same cores
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """How long each section runs."""
+
+    bare_steps: int          # (a) steps per timed loop
+    bare_repeats: int
+    links: tuple             # (a), (b)
+    closed_duration: float   # (b) simulated seconds per run
+    closed_repeats: int
+    batch_n_sim: int         # (c) B of the main comparison
+    batch_scan: tuple        # (c) B for the scan on all cores
+    batch_duration: float    # (c) simulated seconds for batch_n_sim (scaled up for smaller B)
+    batch_rounds: int
+    accuracy_duration: float  # (d)
+    accuracy_links: tuple
+    profile_duration: float  # (e)
+    profile_top: int
+    isolated_number: int
+
+
+SIZES = {
+    "full": Sizes(10000, 3, (4, 8, 16, 32), 2.0, 3, 256, (16, 64, 256), 0.3, 4, 10.0, (4, 8), 2.0, 25, 2000),
+    "quick": Sizes(2000, 2, (4, 8, 16, 32), 0.5, 2, 256, (256,), 0.1, 2, 1.0, (4, 8), 0.5, 25, 300),
+    "smoke": Sizes(100, 1, (4, 32), 0.02, 1, 16, (8, 16), 0.01, 1, 0.02, (4,), 0.02, 10, 10),
+}
 
 
 def _best(fn, repeats: int) -> float:
@@ -75,157 +137,272 @@ def _moving_state(model: mujoco.MjModel) -> mujoco.MjData:
     return d
 
 
+def _loadavg() -> list[float]:
+    return list(os.getloadavg())
+
+
 # ---------------------------------------------------------------------------------------- (a)
 
-def bare_python_us(model: mujoco.MjModel, steps: int, repeats: int) -> float:
+def bare_python_us(model: mujoco.MjModel, steps: int, repeats: int, friction: str = "none",
+                   params: SnakeParams | None = None) -> float:
+    """us per ``mj_step`` from a Python loop; friction "none", "C callback" or "Python callback" (the
+    latter needs the model's ``params``)."""
     d = _moving_state(model)
     step = mujoco.mj_step
 
     def run():
         for _ in range(steps):
             step(model, d)
-    return _best(run, repeats) / steps * 1e6
+    if friction == "C callback":
+        context = native.native_friction(model)
+    elif friction == "Python callback":
+        context = stage_friction(d, LinkFriction(params, model))
+    else:
+        context = contextlib.nullcontext()
+    with context:
+        return _best(run, repeats) / steps * 1e6
 
 
-def bare_c_us(model: mujoco.MjModel, steps: int, repeats: int) -> float:
+def bare_c_us(model: mujoco.MjModel, steps: int, repeats: int, friction: str = "none") -> float:
+    """us per step of ``Batch(nsim=1).step(nstep=steps)`` (the loop in C, one thread)."""
     b = mujoco.batch.Batch(model, 1, 1)
     d = _moving_state(model)
     b.qpos[:], b.qvel[:] = d.qpos, d.qvel
-    return _best(lambda: b.step(nstep=steps), repeats) / steps * 1e6
+    context = native.native_friction(model) if friction == "C callback" else contextlib.nullcontext()
+    with context:
+        return _best(lambda: b.step(nstep=steps), repeats) / steps * 1e6
 
 
-def section_bare(steps: int, repeats: int) -> dict:
+def section_bare(sizes: Sizes) -> dict:
+    """Rows keyed "snake4.xml", "N=4", "N=4 C friction", "N=4 Python friction", "N=4 actuators", ..."""
+    xml = mujoco.MjModel.from_xml_path(str(SNAKE4_XML))
+    models = {"snake4.xml": (xml, SnakeParams(), "none", "models/snake4.xml")}
+    if native.available():
+        models["snake4.xml C friction"] = (xml, SnakeParams(), "C callback",
+                                           "models/snake4.xml, native_friction(model) installed")
+    for n in sizes.links:
+        p = SnakeParams(n_links=n)
+        plain = build_model(p)
+        models[f"N={n}"] = (plain, p, "none", f"build_model(SnakeParams(n_links={n}))")
+        if native.available():
+            models[f"N={n} C friction"] = (plain, p, "C callback",
+                                           "the same, native_friction(model) installed")
+        models[f"N={n} Python friction"] = (plain, p, "Python callback",
+                                            "the same, stage_friction (LinkFriction.apply per stage)")
+        models[f"N={n} actuators"] = (build_model(p, friction_actuators=True), p, "velocity actuators",
+                                      "build_model(..., friction_actuators=True)")
     out = {}
-    xml = ROOT / "models" / "snake4.xml"
-    models = {"snake4.xml": mujoco.MjModel.from_xml_path(str(xml))}
-    for n in LINKS:
-        models[f"N={n}"] = build_model(SnakeParams(n_links=n))
-        models[f"N={n} native"] = build_model(SnakeParams(n_links=n), friction_actuators=True)
-    for name, m in models.items():
-        out[name] = {"python_loop_us": bare_python_us(m, steps, repeats),
-                     "c_loop_us": bare_c_us(m, steps, repeats), "nu": m.nu, "nv": m.nv,
-                     "integrator": mujoco.mjtIntegrator(m.opt.integrator).name,
-                     "timestep": m.opt.timestep}
+    for name, (m, p, friction, what) in models.items():
+        out[name] = {
+            "model": what, "friction": friction, "nv": m.nv, "nu": m.nu,
+            "integrator": mujoco.mjtIntegrator(m.opt.integrator).name, "timestep": m.opt.timestep,
+            "python_loop_us": bare_python_us(m, sizes.bare_steps, sizes.bare_repeats, friction, p),
+            "c_loop_us": (None if friction == "Python callback"
+                          else bare_c_us(m, sizes.bare_steps, sizes.bare_repeats, friction))}
     return out
 
 
 # ---------------------------------------------------------------------------------------- (b)
 
-def closed_loop(n: int, friction: str, duration: float, record: bool, repeats: int) -> dict:
-    scenario = Scenario(n_links=n, duration=duration, friction=friction)
-    best, close_s, status = math.inf, math.nan, ""
-    for _ in range(repeats):
-        if record:
-            from snake_mj.recording import Recorder
+def _run_closed_loop(n: int, mode: str, duration: float, record: bool, sample_every: int) -> dict:
+    """One run: wall time of the loop (+ Recorder.close() when recording), status, .rrd size."""
+    scenario = Scenario(n_links=n, duration=duration, friction=mode)
+    if not record:
+        traj = scenario.simulate(sample_every=sample_every)
+        return {"seconds": traj.wall_time, "loop_seconds": traj.wall_time, "close_seconds": 0.0,
+                "status": traj.status, "rrd_bytes": 0}
+    from snake_mj.recording import Recorder
 
-            path = scenario.make_path()
-            with tempfile.TemporaryDirectory() as tmp:
-                p = scenario.params()
-                rec = Recorder(n, p.link_half_length, p.link_radius,
-                               path_polyline=path.polyline(-3.0, 10.0, 100), save=Path(tmp) / "b.rrd")
-                try:
-                    traj = scenario.simulate(recorder=rec)
-                finally:
-                    t0 = time.perf_counter()
-                    rec.close()
-                    close_s = time.perf_counter() - t0
-        else:
-            traj = scenario.simulate()
-        best = min(best, traj.wall_time)
-        status = traj.status
-    ticks = round(duration / scenario.control_period)
-    us = best / ticks * 1e6
-    return {"us_per_control_step": us, "real_time_factor": scenario.control_period / (us * 1e-6),
-            "status": status, "recorder_close_s": close_s}
+    p = scenario.params()
+    with tempfile.TemporaryDirectory() as tmp:
+        save = Path(tmp) / "bench.rrd"
+        rec = Recorder(n, p.link_half_length, p.link_radius,
+                       path_polyline=scenario.make_path().polyline(-3.0, 10.0, 100), save=save,
+                       geometry_every=CLI_GEOMETRY_EVERY)
+        try:
+            traj = scenario.simulate(recorder=rec, sample_every=sample_every)
+        finally:
+            t0 = time.perf_counter()
+            rec.close()
+            close = time.perf_counter() - t0
+        size = save.stat().st_size
+    return {"seconds": traj.wall_time + close, "loop_seconds": traj.wall_time, "close_seconds": close,
+            "status": traj.status, "rrd_bytes": size}
 
 
-def section_closed_loop(duration: float, repeats: int, bare: dict) -> tuple[dict, str | None]:
-    try:
-        import snake_mj.recording  # noqa: F401
-        recording_note = None
-    except ImportError as exc:  # pragma: no cover - depends on the checkout
-        recording_note = f"snake_mj.recording not importable ({exc}); recording skipped"
+def section_closed_loop(sizes: Sizes, bare: dict) -> dict:
+    configs = {}
+    for n in sizes.links:
+        for mode in CLOSED_LOOP_MODES:
+            configs[f"N={n} {mode}"] = (n, mode, False, 1)
+            configs[f"N={n} {mode} rec"] = (n, mode, True, CLI_SAMPLE_EVERY)
+    for mode in dict.fromkeys((DEFAULT_MODE, "stage")):  # "stage": like for like with the earlier bench
+        configs[f"N=4 {mode} rec sample_every=1"] = (4, mode, True, 1)
+    best: dict[str, dict] = {}
+    for _ in range(sizes.closed_repeats):  # round by round, so a transient load hits every variant alike
+        for key, (n, mode, record, every) in configs.items():
+            r = _run_closed_loop(n, mode, sizes.closed_duration, record, every)
+            if key not in best or r["seconds"] < best[key]["seconds"]:
+                best[key] = r
+    control_period = Scenario().control_period
+    ticks = round(sizes.closed_duration / control_period)
+    physics_row = {"native": "C friction", "stage": "Python friction", "actuators": "actuators"}
     out = {}
-    for n in LINKS:
-        for friction in FRICTIONS:
-            for record in (False, True):
-                if record and recording_note:
-                    continue
-                r = closed_loop(n, friction, duration, record, repeats)
-                bare_key = f"N={n} native" if friction == "native" else f"N={n}"
-                r["bare_us"] = bare[bare_key]["python_loop_us"]
-                r["ratio_to_bare"] = r["us_per_control_step"] / r["bare_us"]
-                out[f"N={n} {friction}{' rec' if record else ''}"] = r
-    return out, recording_note
+    for key, (n, mode, record, every) in configs.items():
+        r = best[key]
+        us = r["seconds"] / ticks * 1e6
+        bare_key = "snake4.xml" if n == 4 else f"N={n}"
+        physics_us = bare[f"N={n} {physics_row[mode]}"]["python_loop_us"]
+        out[key] = {
+            "n_links": n, "friction": mode, "recording": record, "sample_every": every,
+            "duration_s": sizes.closed_duration, "control_steps": ticks, "status": r["status"],
+            "us_per_control_step": us, "real_time_factor": control_period / (us * 1e-6),
+            "bare_model": bare_key, "bare_us": bare[bare_key]["python_loop_us"],
+            "ratio_to_bare": us / bare[bare_key]["python_loop_us"],
+            "physics_us": physics_us, "beyond_physics_us": us - physics_us,
+            "loop_us_per_control_step": r["loop_seconds"] / ticks * 1e6,
+            "recorder_close_s": r["close_seconds"], "rrd_bytes": r["rrd_bytes"]}
+    return out
 
 
 # ---------------------------------------------------------------------------------------- (c)
 
-def section_batch(n_sim: int, duration: float, threads: tuple[int, ...], repeats: int, bare: dict) -> dict:
+def section_batch(sizes: Sizes, threads: tuple[int, ...], bare: dict) -> dict:
     """Steps per second of the closed-loop batch and of bare stepping, measured interleaved.
 
     Every variant runs once per round and keeps its best round, so that a variant is not penalised
-    for the moments when another process holds a core (on a shared machine they come and go).
+    for the moments when another process holds a core.
     """
-    rng = np.random.default_rng(7)
-    base = Scenario(duration=duration)
-    initial = [SnakeState.straight(4, cm=rng.uniform(-3, 3, 2), heading=rng.uniform(-math.pi, math.pi))
-               for _ in range(n_sim)]
-    steps = round(duration / base.timestep)
-    model = build_model(SnakeParams(), friction_actuators=True)
     none, acc = mujoco.mjtStage.mjSTAGE_NONE, mujoco.mjtStage.mjSTAGE_ACC
+    act_model = build_model(SnakeParams(), friction_actuators=True)
+    xml_model = mujoco.MjModel.from_xml_path(str(SNAKE4_XML))
+    control_period = Scenario().control_period
 
-    def closed(nthread, **kwargs):
+    def setup(n_sim: int):
+        rng = np.random.default_rng(7)
+        initial = [SnakeState.straight(4, cm=rng.uniform(-3, 3, 2), heading=rng.uniform(-math.pi, math.pi))
+                   for _ in range(n_sim)]
+        # about the same work for every B: at least sizes.batch_duration, more for a small batch
+        periods = max(1, round(sizes.batch_duration * sizes.batch_n_sim / n_sim / control_period))
+        return initial, periods
+
+    def closed(n_sim, nthread, record_every):
+        initial, periods = setup(n_sim)
+        base = Scenario(duration=periods * control_period)
+
         def run():
-            traj = simulate_batch((base, initial), nthread=nthread, **kwargs)
+            traj = simulate_batch((base, initial), nthread=nthread, record_every=record_every)
             if not traj.completed:
                 raise RuntimeError(f"batch run did not complete: {set(traj.status)}")
-            return traj.wall_time
+            return traj.wall_time, periods
         return run
 
-    def bare_batch(nthread, stage, fields, nstep):
+    def bare_batch(model, n_sim, nthread, stage, fields, nstep, c_friction=False):
+        _, periods = setup(n_sim)
         b = mujoco.batch.Batch(model, n_sim, nthread)
         for f in fields:
             b.bind(f)
         d = _moving_state(model)
         b.qpos[:], b.qvel[:] = d.qpos, d.qvel
         b.forward()
-        calls = max(1, steps // nstep)
+        calls = max(1, periods // nstep)
 
         def run():
-            t0 = time.perf_counter()
-            for _ in range(calls):
-                b.step(nstep=nstep, stage=stage)
-            return (time.perf_counter() - t0) * steps / (calls * nstep)
+            context = native.native_friction(model) if c_friction else contextlib.nullcontext()
+            with context:
+                t0 = time.perf_counter()
+                for _ in range(calls):
+                    b.step(nstep=nstep, stage=stage)
+                return time.perf_counter() - t0, calls * nstep
         return run
 
-    variants = {}
+    variants, n_sims = {}, {}
+    B = sizes.batch_n_sim
     for nt in threads:
-        variants[f"{nt} thr: closed loop, record_every=1"] = closed(nt, record_every=1)
-        variants[f"{nt} thr: closed loop, record_every=100"] = closed(nt, record_every=100)
-        variants[f"{nt} thr: closed loop, record_every=100, persistent"] = closed(
-            nt, record_every=100, persistent=True)
-        variants[f"{nt} thr: bare Batch, step() per period"] = bare_batch(nt, none, (), 1)
-        variants[f"{nt} thr: bare Batch, step(nstep=100)"] = bare_batch(nt, none, (), 100)
-        variants[f"{nt} thr: Batch step(stage=ACC) + M, qfrc_bias, qfrc_actuator"] = bare_batch(
-            nt, acc, ("M", "qfrc_bias", "qfrc_actuator"), 1)
+        p = f"B={B} {nt} thr: "
+        variants[p + "closed loop, record_every=1"] = closed(B, nt, 1)
+        variants[p + f"closed loop, record_every={CLI_SAMPLE_EVERY}"] = closed(B, nt, CLI_SAMPLE_EVERY)
+        variants[p + "bare Batch step() per period"] = bare_batch(act_model, B, nt, none, (), 1)
+        variants[p + "bare Batch step(nstep=100)"] = bare_batch(act_model, B, nt, none, (), 100)
+        variants[p + "Batch step(stage=ACC) + M, qfrc_bias, qfrc_actuator"] = bare_batch(
+            act_model, B, nt, acc, ("M", "qfrc_bias", "qfrc_actuator"), 1)
+        if native.available():
+            variants[p + "bare Batch step() per period, snake4.xml + C friction"] = bare_batch(
+                xml_model, B, nt, none, (), 1, c_friction=True)
+        for k in list(variants):
+            n_sims.setdefault(k, B)
+    top = max(threads)
+    for b_scan in sizes.batch_scan:
+        if b_scan == B:
+            continue
+        p = f"B={b_scan} {top} thr: "
+        variants[p + f"closed loop, record_every={CLI_SAMPLE_EVERY}"] = closed(b_scan, top, CLI_SAMPLE_EVERY)
+        variants[p + "bare Batch step() per period"] = bare_batch(act_model, b_scan, top, none, (), 1)
+        n_sims[p + f"closed loop, record_every={CLI_SAMPLE_EVERY}"] = b_scan
+        n_sims[p + "bare Batch step() per period"] = b_scan
+    if native.available():
+        out_check = _c_friction_in_batch(xml_model, max(threads))
     best = {k: math.inf for k in variants}
-    for _ in range(repeats):
+    for _ in range(sizes.batch_rounds):
         for k, run in variants.items():
-            best[k] = min(best[k], run())
-    out = {"n_sim": n_sim, "threads": list(threads), "duration": duration, "n_links": 4,
-           "repeats": repeats}
-    for k, seconds in best.items():
-        out[k] = {"steps_per_s": n_sim * steps / seconds,
-                  "us_per_snake_step": seconds / (n_sim * steps) * 1e6}
+            seconds, steps = run()
+            best[k] = min(best[k], seconds / (n_sims[k] * steps))  # s per snake-step
+    out = {"n_sim": B, "scan": list(sizes.batch_scan), "threads": list(threads), "n_links": 4,
+           "rounds": sizes.batch_rounds, "duration_s_at_main_B": sizes.batch_duration,
+           "model": "build_model(SnakeParams(), friction_actuators=True) (velocity-actuator friction)",
+           "rows": {}}
+    if native.available():
+        out["c_friction_in_batch"] = out_check
+    rows = out["rows"]
+    for k, s in best.items():
+        rows[k] = {"n_sim": n_sims[k], "steps_per_s": 1.0 / s, "us_per_snake_step": s * 1e6}
+    # single-thread bare stepping of the same model: the faster of the Python and the C loop of (a)
+    single_us = min(bare["N=4 actuators"]["python_loop_us"], bare["N=4 actuators"]["c_loop_us"])
+    out["single_thread_us"] = single_us
     for nt in threads:
-        out[f"{nt} thr: bare single-thread mj_step x {nt}"] = {
-            "steps_per_s": nt / (bare["N=4 native"]["python_loop_us"] * 1e-6)}
-        ref = out[f"{nt} thr: bare Batch, step() per period"]["steps_per_s"]
-        for k, v in out.items():
-            if k.startswith(f"{nt} thr:"):
-                v["ratio_to_bare_batch"] = v["steps_per_s"] / ref
+        rows[f"B={B} {nt} thr: bare single-thread mj_step x {nt}"] = {
+            "n_sim": B, "steps_per_s": nt / (single_us * 1e-6), "us_per_snake_step": single_us / nt}
+    groups = {}
+    for k in rows:
+        groups.setdefault(k.split(":")[0], []).append(k)
+    for prefix, keys in groups.items():
+        ref = rows.get(f"{prefix}: bare Batch step() per period")
+        single = rows.get(f"{prefix}: bare single-thread mj_step x {prefix.split()[1]}")
+        for k in keys:
+            v = rows[k]
+            v["ratio_to_bare_batch"] = v["steps_per_s"] / ref["steps_per_s"] if ref else None
+            v["ratio_to_single_thread_x_threads"] = (v["steps_per_s"] / single["steps_per_s"]
+                                                     if single else None)
     return out
+
+
+def _c_friction_in_batch(model: mujoco.MjModel, nthread: int, n_sim: int = 8, steps: int = 200) -> dict:
+    """Does ``Batch.step`` apply the C friction callback? Max |difference| of qpos, qvel after ``steps``
+    steps between the batch (``nthread`` threads) and Python-loop ``mj_step`` of the same states, with
+    the callback installed, and the same difference had the batch stepped without friction."""
+    rng = np.random.default_rng(3)
+    qpos = rng.uniform(-0.3, 0.3, (n_sim, model.nq))
+    qvel = rng.uniform(-0.3, 0.3, (n_sim, model.nv))
+
+    def batch_state(c_friction: bool) -> np.ndarray:
+        b = mujoco.batch.Batch(model, n_sim, nthread)
+        b.qpos[:], b.qvel[:] = qpos, qvel
+        with native.native_friction(model) if c_friction else contextlib.nullcontext():
+            b.step(nstep=steps)
+        return np.hstack([b.qpos, b.qvel])
+
+    ref = np.empty((n_sim, model.nq + model.nv))
+    d = mujoco.MjData(model)
+    with native.native_friction(model):
+        for i in range(n_sim):
+            mujoco.mj_resetData(model, d)
+            d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
+            for _ in range(steps):
+                mujoco.mj_step(model, d)
+            ref[i] = np.concatenate([d.qpos, d.qvel])
+    return {"n_sim": n_sim, "nthread": nthread, "steps": steps,
+            "max_abs_difference_with_callback": float(np.abs(batch_state(True) - ref).max()),
+            "max_abs_difference_without_friction": float(np.abs(batch_state(False) - ref).max())}
 
 
 # ---------------------------------------------------------------------------------------- (d)
@@ -255,12 +432,21 @@ class _ReferenceObservation:
                         heading_weights=w)
 
 
-def section_accuracy(duration: float) -> dict:
+def _errors(traj, ref) -> dict:
+    return {"cm_error_m": float(np.abs(traj.cm - ref.cm).max()),
+            "heading_error_rad": float(np.abs(traj.heading - ref.heading).max())}
+
+
+def section_accuracy(sizes: Sizes) -> dict:
     from snake_mj.reference import ReferenceModel, simulate_reference
 
+    duration = sizes.accuracy_duration
     out = {"reference": "snake_mj.reference.simulate_reference (DOP853, rtol 1e-10, atol 1e-12, "
-                        "same 1 ms zero-order hold)", "duration": duration}
-    for n in (4, 8):
+                        "same 1 ms zero-order hold)", "duration_s": duration, "default_mode": DEFAULT_MODE,
+           "open_loop_torques": "tau_i = 0.05 sin(6 pi/5 t + (i-1) 2 pi/9) N m", "rows": {}}
+    rows = out["rows"]
+    modes = ("auto",) + tuple(m for m in CLOSED_LOOP_MODES if m != DEFAULT_MODE) + ("held",)
+    for n in sizes.accuracy_links:
         params = SnakeParams(n_links=n)
         z = np.arange(n - 1)
 
@@ -269,12 +455,11 @@ def section_accuracy(duration: float) -> dict:
         t0 = time.perf_counter()
         ref = simulate_reference(params, open_loop, duration, SnakeState.straight(n))
         ref_wall = time.perf_counter() - t0
-        for friction in ("stage", "native", "held"):
-            traj = simulate(params, open_loop, duration, SnakeState.straight(n), friction=friction)
-            out[f"open loop N={n} {friction}"] = {
-                "cm_error_m": float(np.abs(traj.cm - ref.cm).max()),
-                "heading_error_rad": float(np.abs(traj.heading - ref.heading).max()),
-                "reference_wall_s": ref_wall}
+        for mode in modes:
+            traj = simulate(params, open_loop, duration, SnakeState.straight(n), friction=mode)
+            rows[f"open loop N={n} {mode}"] = {"n_links": n, "friction": mode,
+                                               "resolves_to": resolve_friction(mode), **_errors(traj, ref),
+                                               "reference_wall_s": ref_wall}
 
     scenario = Scenario(duration=duration)
     model = ReferenceModel(scenario.params())
@@ -284,11 +469,10 @@ def section_accuracy(duration: float) -> dict:
     ref = simulate_reference(scenario.params(), lambda t, s: ctrl(t, _ReferenceObservation(model, s)),
                              duration, scenario.initial_state(), scenario.control_period)
     ref_wall = time.perf_counter() - t0
-    for friction in ("stage", "actuators"):
-        traj = scenario.replace(friction=friction).simulate()
-        out[f"closed loop (paper scenario) N=4 {friction}"] = {
-            "cm_error_m": float(np.abs(traj.cm - ref.cm).max()),
-            "heading_error_rad": float(np.abs(traj.heading - ref.heading).max()),
+    for mode in ("auto", "actuators"):
+        traj = scenario.replace(friction=mode).simulate()
+        rows[f"closed loop (paper scenario) N=4 {mode}"] = {
+            "n_links": 4, "friction": mode, "resolves_to": resolve_friction(mode), **_errors(traj, ref),
             "reference_wall_s": ref_wall}
     return out
 
@@ -342,26 +526,28 @@ class _TimedController:
         return getattr(self._controller, name)
 
 
-#: (indent, label, module, attribute): what the in-loop profile wraps, as a tree.
+#: (indent, label, module, attribute): what the in-loop profile wraps, as a tree. Functions are wrapped
+#: where they are looked up at call time (e.g. ``controllers.path_following.pfl_terms``).
 _PROFILE_TREE = (
     (1, "controller(t, obs)", None, None),
     (2, "guidance LineOfSight.__call__", "controllers.guidance", "LineOfSight.__call__"),
-    (3, "path.cross_track", "snake_mj.paths", "Path.cross_track"),
-    (3, "path.lookahead", "snake_mj.paths", "_ConstantSpeedPath.lookahead"),
-    (3, "path.point", "snake_mj.paths", "Slope.point"),
+    (3, "Path.cross_track", "snake_mj.paths", "Path.cross_track"),
+    (4, "Slope.project", "snake_mj.paths", "Slope.project"),
+    (3, "_ConstantSpeedPath.lookahead", "snake_mj.paths", "_ConstantSpeedPath.lookahead"),
+    (3, "Slope.point", "snake_mj.paths", "Slope.point"),
     (2, "gait Serpenoid.__call__", "controllers.gait", "Serpenoid.__call__"),
     (2, "heading law SaturatedHeadingPD.__call__", "controllers.heading", "SaturatedHeadingPD.__call__"),
     (2, "joint_law", "controllers.path_following", "joint_law"),
     (2, "obs.dynamics() = Plant.dynamics", "snake_mj.plant", "Plant.dynamics"),
     (3, "mj_fwdPosition", "mujoco", "mj_fwdPosition"),
     (3, "mj_fwdVelocity", "mujoco", "mj_fwdVelocity"),
-    (3, "LinkFriction.evaluate (+4/step inside apply for 'stage')", "snake_mj.friction",
+    (3, "LinkFriction.evaluate (also inside apply for 'stage')", "snake_mj.friction",
      "LinkFriction.evaluate"),
     (3, "LinkFriction.generalized", "snake_mj.friction", "LinkFriction.generalized"),
     (3, "mj_fullM", "mujoco", "mj_fullM"),
+    (3, "Dynamics(...) construction", "snake_mj.plant", "Dynamics.__init__"),
     (2, "pfl_terms", "controllers.path_following", "pfl_terms"),
-    (3, "scipy cho_factor", "controllers.pfl", "cho_factor"),
-    (3, "scipy cho_solve", "controllers.pfl", "cho_solve"),
+    (3, "_inv_spd3 (cofactor 3x3 inverse)", "controllers.pfl", "_inv_spd3"),
     (2, "PFLTerms.torque", "controllers.pfl", "PFLTerms.torque"),
     (1, "Plant.state_arrays", "snake_mj.plant", "Plant.state_arrays"),
     (1, "mj_step", "mujoco", "mj_step"),
@@ -371,23 +557,29 @@ _PROFILE_TREE = (
 
 
 def _resolve(module: str, attribute: str):
-    """(owner, name) of module.attribute where attribute may be Class.method; None if absent."""
-    import importlib
+    """(owner, name, original) of module.attribute where attribute may be Class.method; None if absent.
 
+    For a method, the owner is the class that defines it (so that restoring it restores the class).
+    """
     owner = importlib.import_module(module)
     *path, name = attribute.split(".")
     for part in path:
         owner = getattr(owner, part, None)
         if owner is None:
             return None
-    return (owner, name) if hasattr(owner, name) else None
+    if isinstance(owner, type):
+        for klass in owner.__mro__:
+            if name in klass.__dict__:
+                return klass, name, klass.__dict__[name]
+        return None
+    return (owner, name, getattr(owner, name)) if hasattr(owner, name) else None
 
 
-def in_loop_profile(scenario: Scenario) -> tuple[list[tuple[int, str, float, float]], float, list[str]]:
+def in_loop_profile(scenario: Scenario) -> tuple[list[dict], float, list[str]]:
     """Run scenario.simulate() with the calls of _PROFILE_TREE timed in place.
 
-    Returns rows (indent, label, us per control step, calls per control step), the loop's us per step,
-    and the labels that could not be wrapped (renamed in the code).
+    Returns rows (indent, label, us and calls per control step), the loop's us per control step (with
+    the timers) and the labels that could not be wrapped (renamed in the code).
     """
     clock = _Clock()
     saved, missing = [], []
@@ -398,79 +590,164 @@ def in_loop_profile(scenario: Scenario) -> tuple[list[tuple[int, str, float, flo
         if target is None:
             missing.append(label)
             continue
-        owner, name = target
-        original = owner.__dict__[name] if isinstance(owner, type) else getattr(owner, name)
+        owner, name, original = target
         saved.append((owner, name, original))
         setattr(owner, name, clock.wrap(label, original))
     try:
         controller = _TimedController(scenario.make_controller(), clock)
-        from snake_mj.sim import simulate as run
-
-        traj = run(scenario.params(), controller, scenario.duration, scenario.initial_state(),
-                   scenario.timestep, control_period=scenario.control_period,
-                   integrator=scenario.integrator, friction=scenario.friction)
+        traj = simulate(scenario.params(), controller, scenario.duration, scenario.initial_state(),
+                        scenario.timestep, control_period=scenario.control_period,
+                        integrator=scenario.integrator, friction=scenario.friction)
     finally:
         for owner, name, original in reversed(saved):
             setattr(owner, name, original)
-    ticks = len(traj)
+    ticks = round(scenario.duration / scenario.control_period)
     rows = []
     for indent, label, _, _ in _PROFILE_TREE:
         if clock.calls.get(label):
-            rows.append((indent, label, clock.seconds[label] / ticks * 1e6, clock.calls[label] / ticks))
+            rows.append({"indent": indent, "call": label,
+                         "us_per_control_step": clock.seconds[label] / ticks * 1e6,
+                         "calls_per_control_step": clock.calls[label] / ticks})
     return rows, traj.wall_time / ticks * 1e6, missing
 
 
-def section_profile(duration: float, number: int) -> dict:
-    """cProfile of Scenario().simulate(), an in-loop breakdown, and isolated timings of alternatives."""
-    from scipy.linalg import cho_factor, cho_solve
+def _function_name(key: tuple) -> str:
+    filename, line, name = key
+    if filename == "~":
+        return name  # a builtin, e.g. "<built-in method mujoco._functions.mj_step>"
+    path = Path(filename)
+    try:
+        shown = str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        parts = path.parts
+        shown = "/".join(parts[parts.index("site-packages") + 1:]) if "site-packages" in parts else path.name
+    return f"{shown}:{line}({name})"
 
-    out = {}
-    for friction in FRICTIONS:
-        scenario = Scenario(duration=duration, friction=friction)
-        prof = cProfile.Profile()
-        prof.enable()
-        traj = scenario.simulate()
-        prof.disable()
-        stream = io.StringIO()
-        pstats.Stats(prof, stream=stream).sort_stats("tottime").print_stats(18)
-        out[f"cprofile {friction}"] = {"us_per_step_under_profiler": traj.wall_time / len(traj) * 1e6,
-                                       "top": stream.getvalue()}
-        plain = min(scenario.simulate().wall_time for _ in range(2)) / (round(duration * 1000) + 1) * 1e6
+
+def cprofile_top(scenario: Scenario, top: int) -> dict:
+    """cProfile of scenario.simulate(): the top functions by tottime, in us per control step."""
+    prof = cProfile.Profile()
+    prof.enable()
+    traj = scenario.simulate()
+    prof.disable()
+    ticks = round(scenario.duration / scenario.control_period)
+    stats = pstats.Stats(prof).stats  # {(file, line, name): (primitive calls, calls, tottime, cumtime, _)}
+    total = sum(v[2] for v in stats.values())
+    rows = []
+    for key, (_, calls, tottime, cumtime, _) in sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]:
+        rows.append({"function": _function_name(key), "calls_per_control_step": calls / ticks,
+                     "tottime_us_per_control_step": tottime / ticks * 1e6,
+                     "cumtime_us_per_control_step": cumtime / ticks * 1e6})
+    return {"friction": scenario.friction, "resolves_to": resolve_friction(scenario.friction),
+            "us_per_control_step_under_cprofile": traj.wall_time / ticks * 1e6,
+            "tottime_sum_us_per_control_step": total / ticks * 1e6, "top_by_tottime": rows}
+
+
+def section_profile(sizes: Sizes) -> dict:
+    """cProfile and the in-loop breakdown of Scenario().simulate() (default mode; "stage" too, in-loop),
+    and isolated timings of single calls."""
+    from controllers.pfl import _inv_spd3, pfl_terms
+
+    duration = sizes.profile_duration
+    ticks = round(duration / Scenario().control_period)
+    out = {"duration_s": duration, "default_mode": DEFAULT_MODE}
+    default = Scenario(duration=duration)  # friction "auto"
+    out["cprofile"] = cprofile_top(default, sizes.profile_top)
+    out["unprofiled_us_per_control_step"] = min(default.simulate().wall_time for _ in range(3)) / ticks * 1e6
+    for mode in dict.fromkeys((DEFAULT_MODE, "stage")):
+        scenario = Scenario(duration=duration, friction=mode)
+        plain = min(scenario.simulate().wall_time for _ in range(2)) / ticks * 1e6
         # the quietest of three wrapped runs (another process may hold a core for a while)
         rows, loop_us, missing = min((in_loop_profile(scenario) for _ in range(3)), key=lambda r: r[1])
-        out[f"in-loop {friction}"] = {"loop_us_per_step_unwrapped": plain,
-                                      "loop_us_per_step_wrapped": loop_us, "rows": rows,
-                                      "not_wrapped": missing}
+        out[f"in-loop {mode}"] = {"friction": mode, "loop_us_per_control_step_unwrapped": plain,
+                                  "loop_us_per_control_step_wrapped": loop_us, "rows": rows,
+                                  "not_wrapped": missing}
 
-    # isolated timings of the 3x3 solve and of the alternatives
-    m = build_model(SnakeParams(), friction_actuators=True)
-    d = _moving_state(m)
+    # isolated calls, at a moving state of the paper's robot
+    params = SnakeParams()
+    m = mujoco.MjModel.from_xml_path(str(SNAKE4_XML))
+    plant = Plant(params, m, _moving_state(m))
+    d = plant.data
     mujoco.mj_forward(m, d)
-    full = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, full)
-    muu = full[:3, :3].copy()
-    rhs = np.ones((3, 5))
-    chol = cho_factor(muu)
-    lfac, y = muu.copy(), np.empty(3)
+    dyn = plant.dynamics()
+    muu = dyn.mass_matrix[np.ix_(dyn.unactuated, dyn.unactuated)].copy()
+    scenario = Scenario()
+    ctrl = scenario.make_controller()
+    ctrl.reset(scenario.control_period)
+    from snake_mj.sim import Observation
 
-    def mju():
-        lfac[:] = muu
-        mujoco.mju_cholFactor(lfac, 0.0)
-        mujoco.mju_cholSolve(y, lfac, rhs[:, 0])
-    idx = np.array([0, 1, 2])
-    out["isolated_us"] = {
-        "scipy cho_factor (3x3)": _us(lambda: cho_factor(muu), number),
-        "scipy cho_solve (3x3, 5 rhs)": _us(lambda: cho_solve(chol, rhs), number),
-        "np.linalg.solve (3x3, 5 rhs)": _us(lambda: np.linalg.solve(muu, rhs), number),
-        "mju_cholFactor + mju_cholSolve (3x3, 1 rhs)": _us(mju, number),
-        "np.ix_ (one block)": _us(lambda: np.ix_(idx, idx), number),
+    def observe():
+        cm, heading, q, cmv, hr, qd, _ = plant.state_arrays()
+        return Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+    obs = observe()
+    number = sizes.isolated_number
+    iso = {
+        "mj_step (snake4.xml, no friction)": _us(lambda: mujoco.mj_step(m, d), number),
         "mj_fwdPosition + mj_fwdVelocity": _us(
             lambda: (mujoco.mj_fwdPosition(m, d), mujoco.mj_fwdVelocity(m, d)), number),
-        "mj_fwdActuation (gives qfrc_actuator = native friction)": _us(
-            lambda: mujoco.mj_fwdActuation(m, d), number),
-        "mj_fullM": _us(lambda: mujoco.mj_fullM(m, d, full), number),
-        "mj_step (native model)": _us(lambda: mujoco.mj_step(m, d), number),
+        "mj_fullM": _us(lambda: mujoco.mj_fullM(m, d, np.empty((m.nv, m.nv))), number),
+        "LinkFriction.evaluate": _us(lambda: plant.friction.evaluate(d), number),
+        "Plant.state_arrays": _us(plant.state_arrays, number),
+        "Plant.dynamics": _us(plant.dynamics, number),
+        "pfl_terms(dynamics)": _us(lambda: pfl_terms(dyn), number),
+        "_inv_spd3 (cofactor 3x3 inverse)": _us(lambda: _inv_spd3(muu), number),
+        "np.linalg.inv (3x3)": _us(lambda: np.linalg.inv(muu), number),
+        "controller(t, obs) (whole paper controller)": _us(lambda: ctrl(0.5, obs), number),
     }
+    if native.available():
+        with native.native_friction(m):
+            iso["mj_step (snake4.xml, C friction callback)"] = _us(lambda: mujoco.mj_step(m, d), number)
+    out["isolated_us"] = iso
+    return out
+
+
+# --------------------------------------------------------------------------------------- targets
+
+def evaluate_targets(results: dict) -> list[dict]:
+    """The issue's targets, PASS/FAIL, from sections (a)-(c) (those that ran)."""
+    bare, closed = results["a_bare_mj_step"], results.get("b_closed_loop")
+    batch = results.get("c_batch")
+    out = []
+    if closed:
+        r4 = closed.get(f"N=4 {DEFAULT_MODE} rec")
+        if r4:
+            bare4 = bare["snake4.xml"]["python_loop_us"]
+            budget = TARGET_RATIO_TO_BARE * bare4
+            out.append({
+                "target": f"N=4, recording on ({DEFAULT_MODE}, sample_every={CLI_SAMPLE_EVERY}): <= "
+                          f"{TARGET_RATIO_TO_BARE:g}x bare mj_step of models/snake4.xml (RK4, 1 ms)",
+                "measured": r4["ratio_to_bare"], "limit": TARGET_RATIO_TO_BARE,
+                "pass": r4["ratio_to_bare"] <= TARGET_RATIO_TO_BARE,
+                "detail": f"{r4['us_per_control_step']:.1f} us per control step against a budget of "
+                          f"{TARGET_RATIO_TO_BARE:g} x {bare4:.2f} = {budget:.1f} us"})
+            out.append({
+                "target": f"N=4, recording on ({DEFAULT_MODE}, sample_every={CLI_SAMPLE_EVERY}): >= "
+                          f"{TARGET_RTF_N4:g}x real time",
+                "measured": r4["real_time_factor"], "limit": TARGET_RTF_N4,
+                "pass": r4["real_time_factor"] >= TARGET_RTF_N4,
+                "detail": f"{r4['us_per_control_step']:.1f} us per 1 ms control step; {TARGET_RTF_N4:g}x "
+                          f"needs <= {1e3 / TARGET_RTF_N4:.1f} us"})
+        for suffix, what in ((" rec", f"recording on, sample_every={CLI_SAMPLE_EVERY}"),
+                             ("", "no recording")):
+            r32 = closed.get(f"N=32 {DEFAULT_MODE}{suffix}")
+            if r32:
+                out.append({
+                    "target": f"N=32, {what} ({DEFAULT_MODE}): >= {TARGET_RTF_N32:g}x real time",
+                    "measured": r32["real_time_factor"], "limit": TARGET_RTF_N32,
+                    "pass": r32["real_time_factor"] >= TARGET_RTF_N32,
+                    "detail": f"{r32['us_per_control_step']:.1f} us per 1 ms control step; "
+                              f"{TARGET_RTF_N32:g}x needs <= {1e3 / TARGET_RTF_N32:.1f} us"})
+    if batch:
+        B, nt = batch["n_sim"], max(batch["threads"])
+        row = batch["rows"][f"B={B} {nt} thr: closed loop, record_every={CLI_SAMPLE_EVERY}"]
+        for ref_name, key in (("bare Batch step() per period on the same threads", "ratio_to_bare_batch"),
+                              (f"bare single-thread mj_step x {nt}", "ratio_to_single_thread_x_threads")):
+            out.append({
+                "target": f"batch B={B}, {nt} threads, record_every={CLI_SAMPLE_EVERY}: >= "
+                          f"{TARGET_BATCH_FRACTION:g} of {ref_name}",
+                "measured": row[key], "limit": TARGET_BATCH_FRACTION,
+                "pass": row[key] >= TARGET_BATCH_FRACTION,
+                "detail": f"{row['steps_per_s']:.3g} simulated steps/s"})
     return out
 
 
@@ -484,79 +761,143 @@ def _print_table(title: str, header: list[str], rows: list[list]) -> None:
         print("  ".join(str(c).ljust(w) for c, w in zip(r, widths)))
 
 
+def _f(x, fmt: str) -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _cpu_model() -> str:
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, help="write every number to this JSON file")
-    ap.add_argument("--quick", action="store_true", help="short runs (for CI; noisier)")
-    ap.add_argument("--skip", default="", help="comma-separated sections to skip: a,b,c,d,e")
-    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1, help="batch threads")
+    size = ap.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="shorter runs (noisier), well under a minute")
+    size.add_argument("--smoke", action="store_true",
+                      help="tiny sizes, a few seconds (checks that the script runs, for tests)")
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip: b,c,d,e")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1,
+                    help="batch threads (default: all CPUs)")
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
-    quick = args.quick
-    results = {"mujoco": mujoco.__version__, "numpy": np.__version__, "cpus": os.cpu_count(),
-               "quick": quick, "loadavg_start": os.getloadavg(),
+    unknown = skip - set("bcde")
+    if unknown:
+        ap.error(f"--skip: unknown section(s) {', '.join(sorted(unknown))} (a always runs)")
+    level = "smoke" if args.smoke else "quick" if args.quick else "full"
+    sizes = SIZES[level]
+    started = time.perf_counter()
+    results = {"level": level, "sizes": asdict(sizes), "mujoco": mujoco.__version__, "numpy": np.__version__,
+               "python": platform.python_version(), "cpus": os.cpu_count(), "cpu_model": _cpu_model(),
+               "default_friction_mode": DEFAULT_MODE, "native_available": native.available(),
+               "native_unavailable_because": native.why_unavailable(),
+               "loadavg": {"start": _loadavg()},
                "note": "wall-clock, best of repeats, on a machine shared with other work: noisy"}
-    repeats = 2 if quick else 3
+    print(f"snake-mj bench ({level}): MuJoCo {mujoco.__version__}, {os.cpu_count()} CPUs ({_cpu_model()}), "
+          f"default friction mode {DEFAULT_MODE!r}; load average {_loadavg()}")
+    if not native.available():
+        print(f"native friction unavailable: {native.why_unavailable()}")
 
-    bare = section_bare(2000 if quick else 10000, repeats)
+    results["loadavg"]["a"] = _loadavg()
+    bare = section_bare(sizes)
     results["a_bare_mj_step"] = bare
-    _print_table("(a) bare mj_step, RK4 at 1 ms [us/step]", ["model", "nv", "nu", "python loop", "C loop"],
-                 [[k, v["nv"], v["nu"], f"{v['python_loop_us']:.2f}", f"{v['c_loop_us']:.2f}"]
-                  for k, v in bare.items()])
+    _print_table("(a) bare mj_step, RK4 at 1 ms [us/step]",
+                 ["model", "friction", "nv", "nu", "python loop", "C loop"],
+                 [[k, v["friction"], v["nv"], v["nu"], _f(v["python_loop_us"], ".2f"),
+                   _f(v["c_loop_us"], ".2f")] for k, v in bare.items()])
 
     if "b" not in skip:
-        cl, note = section_closed_loop(0.5 if quick else 2.0, repeats if quick else 2, bare)
+        results["loadavg"]["b"] = _loadavg()
+        cl = section_closed_loop(sizes, bare)
         results["b_closed_loop"] = cl
-        results["b_note"] = note
-        _print_table("(b) closed-loop paper scenario (PFL + gait + saturated PD + LOS), 1 kHz",
-                     ["run", "us/control step", "real-time factor", "bare us/step", "ratio to bare"],
-                     [[k, f"{v['us_per_control_step']:.1f}", f"{v['real_time_factor']:.2f}",
-                       f"{v['bare_us']:.2f}", f"{v['ratio_to_bare']:.1f}"] for k, v in cl.items()])
-        if note:
-            print(note)
+        _print_table(f"(b) closed-loop paper scenario (PFL + gait + saturated PD + LOS), 1 kHz control, "
+                     f"{sizes.closed_duration:g} s runs, best of {sizes.closed_repeats}; 'rec': Recorder to "
+                     f"a temp .rrd at sample_every={CLI_SAMPLE_EVERY} (the CLI's 100 Hz default), "
+                     "incl. close()",
+                     ["run", "us/control step", "real-time factor", "bare model", "bare us/step",
+                      "ratio to bare", "physics us", "beyond physics us"],
+                     [[k, f"{v['us_per_control_step']:.1f}", f"{v['real_time_factor']:.1f}", v["bare_model"],
+                       f"{v['bare_us']:.2f}", f"{v['ratio_to_bare']:.1f}", f"{v['physics_us']:.1f}",
+                       f"{v['beyond_physics_us']:.1f}"] for k, v in cl.items()])
 
     if "c" not in skip:
-        threads = tuple(sorted({1, args.threads}))
-        bt = section_batch(256, 0.1 if quick else 0.3, threads, 2 if quick else 5, bare)
+        results["loadavg"]["c"] = _loadavg()
+        threads = tuple(sorted({1, max(1, args.threads)}))
+        bt = section_batch(sizes, threads, bare)
         results["c_batch"] = bt
-        _print_table("(c) batch: B = 256 snakes, N = 4 (best of interleaved rounds)",
-                     ["run", "simulated steps/s", "us per snake-step", "ratio to bare Batch step()"],
-                     [[k, f"{v['steps_per_s']:.3g}", f"{1e6 / v['steps_per_s']:.2f}",
-                       f"{v['ratio_to_bare_batch']:.2f}"] for k, v in bt.items() if isinstance(v, dict)])
+        _print_table(f"(c) batch: N = 4, the actuator model unless named (best of {sizes.batch_rounds} "
+                     "interleaved rounds)",
+                     ["run", "simulated steps/s", "us per snake-step", "ratio to bare Batch step()",
+                      "ratio to mj_step x threads"],
+                     [[k, f"{v['steps_per_s']:.3g}", f"{v['us_per_snake_step']:.2f}",
+                       _f(v["ratio_to_bare_batch"], ".2f"), _f(v["ratio_to_single_thread_x_threads"], ".2f")]
+                      for k, v in bt["rows"].items()])
+        if "c_friction_in_batch" in bt:
+            ch = bt["c_friction_in_batch"]
+            print(f"  C friction callback inside Batch.step ({ch['nthread']} threads, {ch['n_sim']} snakes, "
+                  f"{ch['steps']} steps) vs Python-loop mj_step with it: max |difference| "
+                  f"{ch['max_abs_difference_with_callback']:.3g} (without friction in the batch: "
+                  f"{ch['max_abs_difference_without_friction']:.3g})")
 
     if "d" not in skip:
-        acc = section_accuracy(1.0 if quick else 10.0)
+        results["loadavg"]["d"] = _loadavg()
+        acc = section_accuracy(sizes)
         results["d_accuracy"] = acc
-        print(f"\n(d) accuracy against {acc['reference']}, {acc['duration']:g} s")
-        for k, v in acc.items():
-            if isinstance(v, dict):
-                print(f"  {k:42s} CM error {v['cm_error_m']:.3g} m   heading error "
-                      f"{v['heading_error_rad']:.3g} rad")
+        print(f"\n(d) accuracy against {acc['reference']}, {acc['duration_s']:g} s (auto = {DEFAULT_MODE})")
+        for k, v in acc["rows"].items():
+            print(f"  {k:44s} CM error {v['cm_error_m']:.3g} m   heading error "
+                  f"{v['heading_error_rad']:.3g} rad")
 
     if "e" not in skip:
-        prof = section_profile(0.5 if quick else 2.0, 300 if quick else 2000)
+        results["loadavg"]["e"] = _loadavg()
+        prof = section_profile(sizes)
         results["e_profile"] = prof
-        print("\n(e) profile of Scenario().simulate(), N = 4")
-        for key in ("cprofile stage", "cprofile native"):
-            print(f"--- {key}: {prof[key]['us_per_step_under_profiler']:.0f} us/step under cProfile")
-            print("\n".join(prof[key]["top"].splitlines()[:30]))
-        for friction in FRICTIONS:
-            r = prof[f"in-loop {friction}"]
-            print(f"--- in-loop breakdown, friction={friction}: loop "
-                  f"{r['loop_us_per_step_unwrapped']:.0f} us/step ({r['loop_us_per_step_wrapped']:.0f} with "
-                  "the timers) [us per control step, calls per step]")
-            for indent, label, us, calls in r["rows"]:
-                print(f"  {'  ' * indent}{label:<{62 - 2 * indent}} {us:8.1f}  {calls:4.1f}")
+        cp = prof["cprofile"]
+        print(f"\n(e) profile of Scenario().simulate(), N = 4, friction auto = {DEFAULT_MODE}, "
+              f"{prof['duration_s']:g} s")
+        print(f"--- cProfile: {cp['us_per_control_step_under_cprofile']:.0f} us per control step under the "
+              f"profiler ({prof['unprofiled_us_per_control_step']:.0f} without); top by tottime "
+              "[us per control step]")
+        print(f"  {'tottime':>8} {'cumtime':>8} {'calls':>6}  function")
+        for r in cp["top_by_tottime"]:
+            print(f"  {r['tottime_us_per_control_step']:8.2f} {r['cumtime_us_per_control_step']:8.2f} "
+                  f"{r['calls_per_control_step']:6.2f}  {r['function']}")
+        for key, r in prof.items():
+            if not key.startswith("in-loop"):
+                continue
+            print(f"--- in-loop breakdown, friction={r['friction']}: loop "
+                  f"{r['loop_us_per_control_step_unwrapped']:.0f} us per control step "
+                  f"({r['loop_us_per_control_step_wrapped']:.0f} with the timers) "
+                  "[us, calls per control step]")
+            for row in r["rows"]:
+                indent = row["indent"]
+                print(f"  {'  ' * indent}{row['call']:<{62 - 2 * indent}} {row['us_per_control_step']:8.1f}  "
+                      f"{row['calls_per_control_step']:4.1f}")
             if r["not_wrapped"]:
                 print(f"  (not found, not timed: {', '.join(r['not_wrapped'])})")
         print("--- isolated calls [us]")
         for k, v in prof["isolated_us"].items():
             print(f"  {k:60s} {v:8.2f}")
 
-    results["loadavg_end"] = os.getloadavg()
+    targets = evaluate_targets(results)
+    results["targets"] = targets
+    if targets:
+        print(f"\ntargets ({level} run; load average {_loadavg()})")
+        for t in targets:
+            print(f"  {'PASS' if t['pass'] else 'FAIL'}  {t['target']}: measured {t['measured']:.3g} "
+                  f"(limit {t['limit']:g}); {t['detail']}")
+    results["loadavg"]["end"] = _loadavg()
+    results["wall_s"] = time.perf_counter() - started
+    print(f"\nload average: start {results['loadavg']['start']}, end {results['loadavg']['end']}; "
+          f"{results['wall_s']:.0f} s")
     if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2, default=float) + "\n")
-        print(f"\nwrote {args.json}")
+        print(f"wrote {args.json}")
     return 0
 
 
