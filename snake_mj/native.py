@@ -73,13 +73,14 @@ def _candidates() -> list[Path]:
     """Where the library may be: beside this file, then in the installed snake-mj distribution."""
     names = [f"{_STEM}{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
     found = [_HERE / n for n in names]
-    try:
-        dist = importlib.metadata.distribution("snake-mj")
+    # every snake-mj distribution on the path: a source tree holding a build's snake_mj.egg-info
+    # comes first on sys.path when tests run from it, and lists no compiled file
+    for dist in importlib.metadata.distributions(name="snake-mj"):
         for f in dist.files or ():
             if f.parent.name == "snake_mj" and f.name in names:
-                found.append(Path(dist.locate_file(f)).resolve())
-    except importlib.metadata.PackageNotFoundError:
-        pass
+                path = Path(dist.locate_file(f)).resolve()
+                if path not in found:
+                    found.append(path)
     return found
 
 
