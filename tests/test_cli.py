@@ -127,9 +127,12 @@ def test_unwritable_save_path(tmp_path, capsys):
 def test_ctrl_c_keeps_the_recording(tmp_path):
     out = tmp_path / "int.rrd"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # as from a terminal: SIGINT at its default disposition (a shell without job control starts
+    # background jobs with SIGINT ignored, and Python then installs no KeyboardInterrupt handler)
     proc = subprocess.Popen([sys.executable, "-m", "snake_mj.run", "--duration", "500", "--save",
                              str(out), "--quiet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 60
     while time.time() < deadline and (not out.exists() or out.stat().st_size < 60000):
         time.sleep(0.2)
