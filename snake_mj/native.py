@@ -45,7 +45,7 @@ from snake_mj import friction as _friction
 from snake_mj.model import FRICTION_NUMERIC, FRICTION_NUMERIC_FORMAT, link_name
 
 __all__ = ["NativeUnavailable", "available", "why_unavailable", "library_path", "check_model",
-           "native_friction", "is_active"]
+           "native_friction", "is_active", "writer"]
 
 _STEM = "_cfriction"
 _HERE = Path(__file__).resolve().parent
@@ -187,6 +187,26 @@ def check_model(model: mujoco.MjModel) -> None:
     if names != expected:
         raise ValueError(f"the {FRICTION_NUMERIC!r} numeric says bodies {first}..{first + n - 1} are the "
                          f"links {expected}, but they are {names}")
+
+
+def writer(model: mujoco.MjModel):
+    """A function ``write(data)`` that writes the friction at ``data``'s current stage into its
+    ``xfrc_applied`` by one direct call of the C callback (what MuJoCo calls at every stage); None when
+    the library is unavailable or would not act on ``model``."""
+    if not available():
+        return None
+    try:
+        check_model(model)
+    except ValueError:
+        return None
+    fn = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(
+        ctypes.cast(_callback(), ctypes.c_void_p).value)
+    m_address = model._address
+
+    def write(data: mujoco.MjData) -> None:
+        fn(m_address, data._address)
+
+    return write
 
 
 _users = 0  # native_friction contexts currently active (guarded by snake_mj.friction._registry_lock)

@@ -55,7 +55,8 @@ class Dynamics:
 class Plant:
     """A snake in MuJoCo: model, data, names resolved once, conversions to the paper's coordinates."""
 
-    def __init__(self, params: SnakeParams, model: mujoco.MjModel, data: mujoco.MjData | None = None):
+    def __init__(self, params: SnakeParams, model: mujoco.MjModel, data: mujoco.MjData | None = None,
+                 *, native_dynamics: bool = True):
         self.params = params
         self.model = model
         self.data = data if data is not None else mujoco.MjData(model)
@@ -73,6 +74,12 @@ class Plant:
         self.heading_weights = self.idx.heading_weights(model.nv)
         a, u = self.idx.joint_dof, self.idx.root_dof
         self._blocks = (np.ix_(a, a), np.ix_(a, u), np.ix_(u, u))
+        #: writes the friction into xfrc_applied with the compiled callback (None: use Python)
+        self._native_writer = None
+        if native_dynamics:
+            from snake_mj import native  # here: native imports snake_mj.friction
+
+            self._native_writer = native.writer(model)
 
     # -- state conversion (pure kinematics, no MuJoCo call) ---------------------------------------
     def set_state(self, state: SnakeState) -> None:
@@ -127,12 +134,25 @@ class Plant:
 
     # -- dynamics ---------------------------------------------------------------------------------
     def dynamics(self) -> Dynamics:
-        """M, h and tau_f at the current qpos/qvel (runs MuJoCo's position and velocity stages)."""
+        """M, h and tau_f at the current qpos/qvel.
+
+        Runs MuJoCo's position and velocity stages. tau_f (eq. 16) comes, when the compiled friction
+        library acts on this model, from writing the friction into ``xfrc_applied`` with it and reading
+        MuJoCo's own map to joint space (actuation and acceleration stages); otherwise from the Python
+        ``LinkFriction`` (``native_dynamics=False`` forces this). Both are tested to agree to 1e-12.
+        """
         m, d = self.model, self.data
         mujoco.mj_fwdPosition(m, d)
         mujoco.mj_fwdVelocity(m, d)
-        forces = self.friction.evaluate(d)
-        tau_f = self.friction.generalized(d, forces)
+        if self._native_writer is not None:
+            # the C friction into xfrc_applied, then MuJoCo's own sum J^T F: qfrc_smooth holds
+            # passive - bias + applied + actuator + (xfrc_applied mapped to joint space)
+            self._native_writer(d)
+            mujoco.mj_fwdActuation(m, d)
+            mujoco.mj_fwdAcceleration(m, d)
+            tau_f = d.qfrc_smooth - d.qfrc_passive - d.qfrc_applied - d.qfrc_actuator + d.qfrc_bias
+        else:
+            tau_f = self.friction.generalized(d, self.friction.evaluate(d))
         mass = np.empty((m.nv, m.nv))
         mujoco.mj_fullM(m, d, mass)
         return Dynamics(mass_matrix=mass, bias=d.qfrc_bias - tau_f, friction=tau_f,

@@ -21,10 +21,15 @@ def _jacobian_sum(plant, forces):
 
 @pytest.mark.parametrize("n", [2, 4, 9])
 @pytest.mark.parametrize("coulomb", [False, True])
-def test_generalized_friction_is_sum_of_jacobian_transposes(rng, n, coulomb):
+@pytest.mark.parametrize("native_dynamics", [False, True])
+def test_generalized_friction_is_sum_of_jacobian_transposes(rng, n, coulomb, native_dynamics):
+    """tau_f = sum J_i^T F_i (eq. 16), from the Python path and from the C library + MuJoCo's map."""
     p = SnakeParams(n_links=n, mu_t=0.2 if coulomb else 0.0, mu_n=0.4 if coulomb else 0.0)
-    plant = Plant(p, build_model(p))
+    plant = Plant(p, build_model(p), native_dynamics=native_dynamics)
+    if native_dynamics and plant._native_writer is None:
+        pytest.skip("native friction library unavailable")
     plant.set_state(random_state(rng, n))
+    plant.data.ctrl[:] = rng.normal(size=n - 1)   # motor torques must not leak into tau_f
     dyn = plant.dynamics()
     forces = plant.friction.evaluate(plant.data)
     assert np.allclose(dyn.friction, _jacobian_sum(plant, forces), atol=1e-12)
