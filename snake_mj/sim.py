@@ -25,7 +25,7 @@ controller has ``reset(control_period)`` it is called first; if it has ``last`` 
 ``controllers.ControlInfo``) after a call, its internal signals are recorded.
 
 The run stops early, keeping everything computed so far, when the controller raises
-``snake_mj.ControllerFault`` or returns non-finite torques (status ``"controller_fault"``), when
+``snake_mj.ControllerFault`` or numpy.linalg.LinAlgError, or returns non-finite torques (status ``"controller_fault"``), when
 the state becomes non-finite or MuJoCo warns (``"diverged"``), or on KeyboardInterrupt
 (``"interrupted"``).
 """
