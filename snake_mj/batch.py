@@ -70,7 +70,8 @@ from snake_mj.paths import Slope, Straight
 from snake_mj.plant import Plant
 from snake_mj.scenario import Scenario
 from snake_mj.sim import check_period
-from snake_mj.state import SnakeState, link_angles, params_match_state
+from snake_mj.state import (SnakeState, head_offset_coefficients, link_angles, params_match_state,
+                            tail_sum_matrix)
 
 __all__ = ["BatchTrajectory", "MAX_RECORD_BYTES", "SUPPORTED_HEADING_LAWS", "SUPPORTED_PATHS",
            "dense_mass_matrix", "mass_matrix_addresses", "simulate_batch"]
@@ -200,11 +201,10 @@ class _BatchController:
         self.root_qpos, self.root_dof = idx.root_qpos, idx.root_dof
         self.joint_qpos, self.joint_dof = idx.joint_qpos, idx.joint_dof
         self.z_over_n = np.arange(1, n) / n
-        # theta_i = theta_N + sum_{t=i}^{N-1} q_t: tail_sums[t, i] = 1 for t >= i (0-based), (N-1, N)
-        self.tail_sums = (np.arange(n - 1)[:, None] >= np.arange(n)[None, :]).astype(float)
-        j = np.arange(1, n + 1)
-        # head front end minus CM = sum_j a_j e(theta_j), a_j = l (2j - 1) / N (eqs. 3, 5), per snake
-        self.tip_coeff = col("link_half_length")[:, None] * (2 * j - 1) / n
+        # theta_i = theta_N + sum_{t=i}^{N-1} q_t, as q @ tail_sums: (N-1, N)
+        self.tail_sums = tail_sum_matrix(n).T
+        # head front end minus CM = sum_j a_j e(theta_j) (eqs. 3, 5), per snake: (B, N)
+        self.tip_coeff = head_offset_coefficients(n, col("link_half_length"))
 
         # path p_d(gamma) = origin + gamma * direction; gamma* = (p - origin) . proj
         origin, direction, proj, ahead, normal = [], [], [], [], []

@@ -18,7 +18,7 @@ import numpy as np
 from snake_mj.friction import LinkFriction
 from snake_mj.model import SnakeIndex
 from snake_mj.params import SnakeParams
-from snake_mj.state import SnakeState, link_angles
+from snake_mj.state import SnakeState, head_offset_coefficients, link_angles, tail_sum_matrix
 
 __all__ = ["Dynamics", "Plant"]
 
@@ -64,13 +64,11 @@ class Plant:
         if self.idx.n_links != params.n_links:
             raise ValueError(f"model has {self.idx.n_links} links, params.n_links = {params.n_links}")
         self.friction = LinkFriction(params, model, self.idx)
-        n, l = params.n_links, params.link_half_length
-        j = np.arange(1, n + 1)
-        #: head front end minus CM = sum_j a_j e(theta_j), a_j = l (2j - 1) / N  (from eqs. 3, 5)
-        self._tip_coeff = l * (2 * j - 1) / n
-        self._z_over_n = np.arange(1, n) / n
-        #: theta = tail_sums @ q + theta_N (eq. 1): tail_sums[i, t] = 1 for t >= i (0-based)
-        self._tail_sums = np.triu(np.ones((n, n - 1)))
+        n = params.n_links
+        #: head front end minus CM = sum_j a_j e(theta_j)
+        self._tip_coeff = head_offset_coefficients(n, params.link_half_length)
+        #: theta = tail_sums @ q + theta_N (eq. 1)
+        self._tail_sums = tail_sum_matrix(n)
         self.heading_weights = self.idx.heading_weights(model.nv)
         a, u = self.idx.joint_dof, self.idx.root_dof
         self._blocks = (np.ix_(a, a), np.ix_(a, u), np.ix_(u, u))
@@ -125,12 +123,6 @@ class Plant:
         cm, heading, q, cmv, hr, qd, _ = self.state_arrays()
         return SnakeState(cm=cm, heading=heading, joint_angles=q, cm_velocity=cmv, heading_rate=hr,
                           joint_rates=qd)
-
-    def link_angles(self) -> np.ndarray:
-        """theta_1..theta_N from qpos (eq. 7)."""
-        idx, d = self.idx, self.data
-        q = d.qpos[idx.joint_qpos]
-        return link_angles(d.qpos[idx.root_qpos[2]] + self._z_over_n @ q, q)
 
     # -- dynamics ---------------------------------------------------------------------------------
     def dynamics(self) -> Dynamics:

@@ -15,7 +15,7 @@ import numpy as np
 from snake_mj.params import ParameterError, SnakeParams
 
 __all__ = ["SnakeState", "link_angles", "joint_angles_from_links", "heading_from_links",
-           "link_positions"]
+           "link_positions", "tail_sum_matrix", "head_offset_coefficients"]
 
 
 def _vector(name: str, value, size: int) -> np.ndarray:
@@ -97,6 +97,20 @@ def link_angles(heading, joint_angles) -> np.ndarray:
     z = np.arange(1, n)
     theta_n = np.asarray(heading, float) - (q * z).sum(axis=-1) / n
     return tail_sums + theta_n[..., None]
+
+
+def tail_sum_matrix(n_links: int) -> np.ndarray:
+    """T (N, N-1) with theta = T q + theta_N (eq. 1): T[i, t] = 1 for t >= i (0-based)."""
+    return np.triu(np.ones((n_links, n_links - 1)))
+
+
+def head_offset_coefficients(n_links: int, half_length) -> np.ndarray:
+    """a_j (..., N) with head front end - CM = sum_j a_j e(theta_j), a_j = l (2j - 1) / N (eqs. 3, 5).
+
+    ``half_length`` may be an array (one l per snake); the result then has a leading axis.
+    """
+    j = np.arange(1, n_links + 1)
+    return np.asarray(half_length, float)[..., None] * (2 * j - 1) / n_links
 
 
 def joint_angles_from_links(theta) -> np.ndarray:
