@@ -1,8 +1,10 @@
-"""Build the optional native friction library snake_mj/_cfriction.c; all metadata is in pyproject.toml.
+"""Build the optional native library snake_mj/_csnake; all metadata is in pyproject.toml.
 
-The library is plain C loaded with ctypes (``snake_mj.native``), not a Python extension module: it
-includes only MuJoCo's headers (found in the installed ``mujoco`` wheel, which ``[build-system]
-requires`` brings into the isolated build environment), calls no mj_* function, and so links against
+The library (sources ``snake_mj/_cfriction.c``, the friction callback, and ``snake_mj/_ccontrol.c``, the
+controller; shared header ``snake_mj/_csnake.h``) is plain C loaded with ctypes (``snake_mj.native``),
+not a Python extension module: it includes only MuJoCo's headers (found in the installed ``mujoco``
+wheel, which ``[build-system] requires`` brings into the isolated build environment), reaches the few
+mj_* functions the controller calls through pointers handed over at run time, and so links against
 neither libmujoco nor libpython. It is built as a setuptools ``Extension`` anyway because that is what
 puts a compiled file into the wheel, into an editable install and, with ``build_ext --inplace``, into
 the source tree, with the platform's compiler and flags. Two deviations from a Python extension:
@@ -23,9 +25,14 @@ from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 from setuptools.errors import BaseError, CCompilerError, CompileError, ExecError, LinkError, PlatformError
 
-SOURCE = os.path.join("snake_mj", "_cfriction.c")
+HEADER = os.path.join("snake_mj", "_csnake.h")
+SOURCES = [os.path.join("snake_mj", "_cfriction.c"), os.path.join("snake_mj", "_ccontrol.c")]
 EXPORTS = ["snake_friction_cb", "snake_friction_check", "snake_friction_mj_version",
-           "snake_friction_format", "snake_friction_size", "snake_friction_source_hash"]
+           "snake_friction_format", "snake_friction_size", "snake_friction_source_hash",
+           "snake_control", "snake_control_bind", "snake_control_check", "snake_control_format",
+           "snake_control_header", "snake_control_record_header", "snake_control_memory",
+           "snake_control_work_size", "snake_control_record_size", "snake_control_userdata",
+           "snake_control_userdata_magic"]
 BUILD_ERRORS = (BaseError, CCompilerError, CompileError, ExecError, LinkError, PlatformError, OSError)
 
 
@@ -40,7 +47,7 @@ def mujoco_include_dir() -> str | None:
 
 
 def warn(message: str) -> None:
-    print(f"WARNING (snake-mj): {message}\nsnake-mj is installed without the native friction library; "
+    print(f"WARNING (snake-mj): {message}\nsnake-mj is installed without the native library (C friction and controller); "
           "snake_mj.native.why_unavailable() explains how to build it.", file=sys.stderr)
 
 
@@ -60,23 +67,26 @@ class OptionalBuildExt(build_ext):
         try:
             super().run()
         except BUILD_ERRORS as exc:  # e.g. no compiler at all (raised before any extension is built)
-            warn(f"building the native friction library failed: {exc}")
+            warn(f"building the native library failed: {exc}")
 
     def build_extension(self, ext):
         if self.compiler.compiler_type == "unix":
             # same rounding as numpy (no fused multiply-add), exports only the marked functions
             ext.extra_compile_args = ["-O2", "-ffp-contract=off", "-fvisibility=hidden"]
             ext.libraries = ["m"]
-        with open(SOURCE, "rb") as f:
-            digest = hashlib.sha256(f.read()).hexdigest()
+        digest = hashlib.sha256()
+        for path in [HEADER, *SOURCES]:  # the order snake_mj.native hashes them in
+            with open(path, "rb") as f:
+                digest.update(f.read())
+        digest = digest.hexdigest()
         ext.define_macros = [("SNAKE_FRICTION_SOURCE_HASH", f'"{digest}"')]
         try:
             super().build_extension(ext)
         except BUILD_ERRORS as exc:
-            warn(f"building {ext.name} from {SOURCE} failed: {exc}")
+            warn(f"building {ext.name} from {', '.join(SOURCES)} failed: {exc}")
 
 
 setup(
-    ext_modules=[Extension("snake_mj._cfriction", sources=[SOURCE], export_symbols=EXPORTS)],
+    ext_modules=[Extension("snake_mj._csnake", sources=SOURCES, depends=[HEADER], export_symbols=EXPORTS)],
     cmdclass={"build_ext": OptionalBuildExt},
 )

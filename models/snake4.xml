@@ -5,6 +5,8 @@
     <flag contact="disable"/>
   </option>
 
+  <size nuserdata="5"/>
+
   <worldbody>
     <body name="link_4">
       <inertial pos="-0.14 0 0" mass="0.1" diaginertia="0.0016 0.0016 0.0016"/>

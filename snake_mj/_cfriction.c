@@ -18,10 +18,13 @@
 // holds SNAKE_FRICTION_SIZE numbers, see enum below. Its link bodies are the n consecutive body ids
 // first .. first + n - 1 (the builder adds link_N, ..., link_1 as bodies 1..N; snake_mj.native.check_model
 // verifies that by name). A model without the numeric, or with a malformed one, gets no force: the
-// callback returns immediately. The callback keeps no state, so it is safe to call from several threads.
+// callback returns immediately. The friction keeps no state, so it is safe to call from several threads.
 //
-// Only the headers of MuJoCo are used (struct layouts, no mj_* function): the library has no link-time
-// dependency on libmujoco. The layouts change between releases, hence snake_friction_mj_version(): the
+// The same callback also runs the native controller inside mj_step when the simulation loop arms it
+// through d->userdata (see _ccontrol.c); unarmed, that costs one comparison.
+//
+// Only the headers of MuJoCo are used (struct layouts; the controller reaches mj_* functions through
+// pointers handed over at run time): the library has no link-time dependency on libmujoco. The layouts change between releases, hence snake_friction_mj_version(): the
 // Python loader refuses the library unless it equals mujoco.mj_version() at run time.
 
 #include <math.h>
@@ -29,14 +32,10 @@
 
 #include <mujoco/mujoco.h>
 
-#if defined(_WIN32)
-#define SNAKE_EXPORT __declspec(dllexport)
-#else
-#define SNAKE_EXPORT __attribute__((visibility("default")))
-#endif
+#include "_csnake.h"
 
 #ifndef SNAKE_FRICTION_SOURCE_HASH
-#define SNAKE_FRICTION_SOURCE_HASH ""  // sha256 of this file, passed by setup.py
+#define SNAKE_FRICTION_SOURCE_HASH ""  // sha256 of the library's sources, passed by setup.py
 #endif
 
 #define SNAKE_FRICTION_NAME "snake_friction"
@@ -123,8 +122,22 @@ SNAKE_EXPORT int snake_friction_check(const mjModel* m) {
   return status;
 }
 
-// The control callback: install with mujoco.set_mjcb_control (see snake_mj.native).
+// The friction parameters of model m, or NULL when it gets no friction.
+const mjtNum* snake_friction_params(const mjModel* m) {
+  int status;
+  return find_params(m, &status);
+}
+
+// The control callback: install with mujoco.set_mjcb_control (see snake_mj.native). It writes the
+// friction and then, only at a forward pass the simulation loop armed for it, evaluates the controller
+// (snake_control_in_step in _ccontrol.c; a no-op otherwise).
 SNAKE_EXPORT void snake_friction_cb(const mjModel* m, mjData* d) {
+  snake_friction_write(m, d);
+  snake_control_in_step(m, d);
+}
+
+// The friction of model m at d's current stage into d->xfrc_applied.
+void snake_friction_write(const mjModel* m, mjData* d) {
   int status;
   const mjtNum* p = find_params(m, &status);
   if (!p) {

@@ -27,6 +27,9 @@ Mapping between the paper's robot (Sec. 2) and MuJoCo (see ``shared/CONVENTIONS.
   N-1, ..., 1 as bodies 1, 2, ..., N (head first), so ``first_body = 1``. It is left out of models built
   with ``friction_actuators=True``: their velocity actuators already model the friction, and the callback
   would apply it twice.
+* ``nuserdata = CONTROL_USERDATA`` (models with the numeric): ``data.userdata`` is where the simulation
+  loop arms the native controller to run inside ``mj_step`` (``controllers.native``, layout in
+  ``snake_mj/_csnake.h``). MuJoCo never touches it; it is zero outside ``snake_mj.simulate``.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import numpy as np
 
 from snake_mj.params import ParameterError, SnakeParams, check_positive
 
-__all__ = ["FRICTION_NUMERIC", "FRICTION_NUMERIC_FORMAT", "INTEGRATORS", "SnakeIndex", "build_spec",
+__all__ = ["CONTROL_USERDATA", "FRICTION_NUMERIC", "FRICTION_NUMERIC_FORMAT", "INTEGRATORS", "SnakeIndex", "build_spec",
            "build_model", "friction_numeric", "link_name", "joint_name", "motor_name"]
 
 #: Integrators accepted by name (MuJoCo's enum names without the prefix, lower case).
@@ -55,6 +58,8 @@ ROOT_JOINTS = ("root_x", "root_y", "root_yaw")
 FRICTION_NUMERIC = "snake_friction"
 #: Layout version of that numeric; snake_mj/_cfriction.c accepts exactly this one.
 FRICTION_NUMERIC_FORMAT = 1
+#: data.userdata entries the native controller uses (SNAKE_USERDATA of snake_mj/_csnake.h)
+CONTROL_USERDATA = 5
 
 
 def link_name(i: int) -> str:
@@ -147,6 +152,8 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
     else:
         # links were added head first as the first bodies of the model: link_N is body 1
         spec.add_numeric(name=FRICTION_NUMERIC, data=friction_numeric(params, first_body=1))
+        # where the simulation loop arms the native controller inside mj_step (snake_mj/_csnake.h)
+        spec.nuserdata = CONTROL_USERDATA
     return spec
 
 

@@ -44,12 +44,13 @@ import mujoco
 from snake_mj import friction as _friction
 from snake_mj.model import FRICTION_NUMERIC, FRICTION_NUMERIC_FORMAT, link_name
 
-__all__ = ["NativeUnavailable", "available", "why_unavailable", "library_path", "check_model",
+__all__ = ["NativeUnavailable", "available", "control_record_fields", "why_unavailable", "library_path", "check_model",
            "native_friction", "is_active", "writer"]
 
-_STEM = "_cfriction"
+_STEM = "_csnake"
 _HERE = Path(__file__).resolve().parent
-_SOURCE = _HERE / f"{_STEM}.c"
+#: the library's sources in the order setup.py hashes them
+_SOURCES = [_HERE / "_csnake.h", _HERE / "_cfriction.c", _HERE / "_ccontrol.c"]
 _BUILD_HINT = ("build it with `pip install .` (or `pip install -e .`), or in place in the source tree "
                "with `python setup.py build_ext --inplace` (needs a C compiler)")
 
@@ -96,12 +97,7 @@ def _load_library(path: Path, runtime_version: int | None = None) -> ctypes.CDLL
                                     ("snake_friction_source_hash", ctypes.c_char_p, []),
                                     ("snake_friction_check", ctypes.c_int, [ctypes.c_void_p]),
                                     ("snake_friction_cb", None, [ctypes.c_void_p, ctypes.c_void_p])):
-        try:
-            fn = getattr(lib, name)
-        except AttributeError:
-            raise NativeUnavailable(f"{path} lacks {name}(): not a snake-mj friction library, or an "
-                                    f"old one; {_BUILD_HINT}") from None
-        fn.restype, fn.argtypes = restype, argtypes
+        _declare(lib, path, name, restype, argtypes, "not a snake-mj library, or an old one")
     built = lib.snake_friction_mj_version()
     running = mujoco.mj_version() if runtime_version is None else runtime_version
     if built != running:
@@ -114,13 +110,78 @@ def _load_library(path: Path, runtime_version: int | None = None) -> ctypes.CDLL
         raise NativeUnavailable(f"{path} reads the {FRICTION_NUMERIC!r} numeric in format "
                                 f"{lib.snake_friction_format()}, snake_mj.model writes format "
                                 f"{FRICTION_NUMERIC_FORMAT}; {_BUILD_HINT}")
-    if _SOURCE.is_file():
-        want = hashlib.sha256(_SOURCE.read_bytes()).hexdigest()
+    if any(source.is_file() for source in _SOURCES):
+        digest = hashlib.sha256()
+        for source in _SOURCES:
+            digest.update(source.read_bytes() if source.is_file() else b"")
         have = (lib.snake_friction_source_hash() or b"").decode()
-        if have != want:
-            raise NativeUnavailable(f"{path} was not built from {_SOURCE} as it is now (stale build); "
-                                    f"re{_BUILD_HINT}")
+        if have != digest.hexdigest():
+            raise NativeUnavailable(f"{path} was not built from {', '.join(map(str, _SOURCES))} as they "
+                                    f"are now (stale build); re{_BUILD_HINT}")
+    _bind_controller(lib, path)
     return lib
+
+
+def control_record_fields(n_links: int) -> tuple[tuple[str, int], ...]:
+    """The record ``snake_control`` writes for N links (the O_* layout of ``_ccontrol.c``): (name, width)
+    in order. The names are those of ``snake_mj.Trajectory``'s fields, plus ``gamma``."""
+    j = n_links - 1
+    return (("phi0", 1), ("theta_d", 1), ("heading_error", 1), ("cross_track", 1), ("gamma", 1),
+            ("phi0_demanded", 1), ("heading", 1), ("heading_rate", 1), ("cm", 2), ("cm_velocity", 2),
+            ("torques", j), ("q_ref", j), ("joint_angles", j), ("joint_rates", j), ("link_angles", n_links))
+
+
+def _libmujoco() -> ctypes.CDLL:
+    """The MuJoCo shared library the Python bindings use (loading it again returns the same copy)."""
+    folder = Path(mujoco.__file__).resolve().parent
+    names = sorted(p for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")
+                   for p in folder.glob(pattern))
+    for candidate in names:
+        try:
+            lib = ctypes.CDLL(str(candidate))
+        except OSError:
+            continue
+        lib.mj_version.restype = ctypes.c_int
+        if lib.mj_version() == mujoco.mj_version():
+            return lib
+    raise NativeUnavailable(f"the MuJoCo shared library of the bindings was not found in {folder} (looked "
+                            "for libmujoco.so*, libmujoco*.dylib, mujoco.dll with the running version)")
+
+
+def _bind_controller(lib: ctypes.CDLL, path: Path) -> None:
+    """Declare the controller's functions and hand it the MuJoCo functions it calls."""
+    for name, restype, argtypes in (
+            ("snake_control", ctypes.c_int, [ctypes.c_void_p, ctypes.c_double]),
+            ("snake_control_bind", ctypes.c_int, [ctypes.c_void_p] * 4),
+            ("snake_control_userdata", ctypes.c_int, []),
+            ("snake_control_userdata_magic", ctypes.c_double, []),
+            ("snake_control_check", ctypes.c_int, [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]),
+            ("snake_control_format", ctypes.c_int, []),
+            ("snake_control_header", ctypes.c_int, []),
+            ("snake_control_record_header", ctypes.c_int, []),
+            ("snake_control_memory", ctypes.c_int, []),
+            ("snake_control_work_size", ctypes.c_int, [ctypes.c_int, ctypes.c_int]),
+            ("snake_control_record_size", ctypes.c_int, [ctypes.c_int])):
+        _declare(lib, path, name, restype, argtypes, "an old build without the native controller")
+    from snake_mj.model import CONTROL_USERDATA
+
+    if lib.snake_control_userdata() != CONTROL_USERDATA:
+        raise NativeUnavailable(f"{path} arms the controller with {lib.snake_control_userdata()} userdata "
+                                f"entries, snake_mj.model reserves {CONTROL_USERDATA}; {_BUILD_HINT}")
+    mj = _libmujoco()
+    pointers = [ctypes.cast(getattr(mj, name), ctypes.c_void_p)
+                for name in ("mj_fwdPosition", "mj_fwdVelocity", "mj_fullM", "mj_applyFT")]
+    if lib.snake_control_bind(*pointers) != 0:
+        raise NativeUnavailable(f"{path}: binding the MuJoCo functions failed")
+
+
+def _declare(lib: ctypes.CDLL, path: Path, name: str, restype, argtypes, why_missing: str) -> None:
+    """Give ``lib.name`` its ctypes signature; NativeUnavailable if the library lacks it."""
+    try:
+        fn = getattr(lib, name)
+    except AttributeError:
+        raise NativeUnavailable(f"{path} lacks {name}(): {why_missing}; {_BUILD_HINT}") from None
+    fn.restype, fn.argtypes = restype, argtypes
 
 
 def _version_string(v: int) -> str:

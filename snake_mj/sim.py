@@ -24,8 +24,22 @@ A controller is any callable ``(t, state) -> torques`` of shape (N-1,) in the pa
 controller has ``reset(control_period)`` it is called first; if it has ``last`` (a
 ``controllers.ControlInfo``) after a call, its internal signals are recorded.
 
+``controller_backend=`` chooses how the controller is evaluated:
+
+* ``"auto"`` (default): in C when it has a C form (``controllers.native``: a ``PathFollowingController``
+  or ``GaitController`` made of the stock parts, on a model with the native friction), else in Python.
+* ``"native"``: in C, or ParameterError saying why it has no C form.
+* ``"python"``: always the Python object (the plain reference the C form is tested against).
+
+In C the controller is evaluated once per control period, inside the first forward pass of the step
+when the friction is "native" (the C callback is installed; ``controllers.native`` explains), else by a
+call of its own before the step, and the state is converted to the paper's coordinates inside it. The
+run's ``Trajectory.controller_backend`` says which backend ran. Custom controllers and custom parts
+always run in Python.
+
 The run stops early, keeping everything computed so far, when the controller raises
-``snake_mj.ControllerFault`` or numpy.linalg.LinAlgError, or returns non-finite torques (status ``"controller_fault"``), when
+``snake_mj.ControllerFault`` or numpy.linalg.LinAlgError, or returns non-finite torques (status
+``"controller_fault"``; the C form reports the same cases by a return code), when
 the state becomes non-finite or MuJoCo warns (``"diverged"``), or on KeyboardInterrupt
 (``"interrupted"``).
 """
@@ -47,9 +61,13 @@ from snake_mj.params import ParameterError, SnakeParams, check_int, check_positi
 from snake_mj.plant import Dynamics, Plant
 from snake_mj.state import SnakeState, link_positions, params_match_state
 
-__all__ = ["FRICTION_MODES", "Observation", "Trajectory", "check_period", "resolve_friction", "simulate"]
+__all__ = ["CONTROLLER_BACKENDS", "FRICTION_MODES", "Observation", "Trajectory", "check_period",
+           "resolve_friction", "simulate"]
 
 FRICTION_MODES = ("auto", "native", "stage", "held", "actuators")
+CONTROLLER_BACKENDS = ("auto", "native", "python")
+#: samples handed to a recorder at a time (0.5 s of simulated time at the CLI's 100 Hz record rate)
+RECORD_BLOCK = 50
 
 _WARNINGS = [w for w in mujoco.mjtWarning.__members__.values() if w != mujoco.mjtWarning.mjNWARNING]
 
@@ -90,6 +108,7 @@ class Trajectory:
         status: "completed", "controller_fault", "diverged" or "interrupted".
         message: why the run stopped early ("" when completed). details: numbers of a fault.
         wall_time: seconds spent in the loop.
+        controller_backend: "native" if the controller ran in its C form, else "python".
     """
 
     t: np.ndarray
@@ -112,6 +131,7 @@ class Trajectory:
     message: str = ""
     details: dict = field(default_factory=dict)
     wall_time: float = 0.0
+    controller_backend: str = "python"
 
     @property
     def completed(self) -> bool:
@@ -123,6 +143,14 @@ class Trajectory:
     def link_positions(self, half_length: float) -> np.ndarray:
         """Link CM positions (T, N, 2) (eqs. 3, 6)."""
         return link_positions(self.cm, self.link_angles, half_length)
+
+
+#: the per-sample array fields of Trajectory, and those of them that are scalars per sample
+_TRAJECTORY_FIELDS = ("t", "cm", "heading", "joint_angles", "link_angles", "cm_velocity", "heading_rate",
+                      "joint_rates", "torques", "q_ref", "phi0", "theta_d", "heading_error", "cross_track",
+                      "sum_beta", "phi0_demanded")
+_SCALAR_FIELDS = ("t", "heading", "heading_rate", "phi0", "theta_d", "heading_error", "cross_track",
+                  "sum_beta", "phi0_demanded")
 
 
 def resolve_friction(friction: str) -> str:
@@ -138,6 +166,22 @@ def resolve_friction(friction: str) -> str:
     return friction
 
 
+def _native_form(backend: str, controller, plant: Plant):
+    """The C form of ``controller`` (a ``controllers.native.NativeController``) or None, per ``backend``."""
+    if backend not in CONTROLLER_BACKENDS:
+        raise ParameterError("controller_backend", backend, f"one of {', '.join(CONTROLLER_BACKENDS)}")
+    if backend == "python":
+        return None
+    from controllers import native as native_controllers  # controllers import snake_mj
+
+    why = native_controllers.native_support(controller, plant)
+    if not why:
+        return native_controllers.compile_controller(controller, plant)
+    if backend == "native":
+        raise ParameterError("controller_backend", backend, f"'python' or 'auto' ({why})")
+    return None
+
+
 def check_period(duration: float, period: float, name: str = "duration", of: str = "timestep") -> int:
     """Number of whole periods in ``duration``; ParameterError unless it is a whole number."""
     ratio = duration / period
@@ -148,18 +192,22 @@ def check_period(duration: float, period: float, name: str = "duration", of: str
 
 
 class _Buffers:
-    """Preallocated trajectory arrays, filled row by row."""
-
-    SCALARS = ("t", "heading", "heading_rate", "phi0", "theta_d", "heading_error", "cross_track",
-               "sum_beta", "phi0_demanded")
+    """Preallocated trajectory arrays, filled row by row: named column views ``a`` of one table whose
+    columns are t, the record of the C controller in its own order (``native.control_record_fields``;
+    one row of it is one copy) and sum_beta. NaN where nothing is stored."""
 
     def __init__(self, rows: int, n: int):
-        nan = np.nan
+        fields = native.control_record_fields(n)
+        width = 2 + sum(w for _, w in fields)
+        self.table = np.full((rows, width), np.nan)
         self.rows = 0
-        self.a = {k: np.full(rows, nan) for k in self.SCALARS}
-        for k, w in (("cm", 2), ("cm_velocity", 2), ("joint_angles", n - 1), ("joint_rates", n - 1),
-                     ("torques", n - 1), ("q_ref", n - 1), ("link_angles", n)):
-            self.a[k] = np.full((rows, w), nan)
+        self.record = slice(1, width - 1)
+        self.a = {"t": self.table[:, 0], "sum_beta": self.table[:, width - 1]}
+        c = 1
+        for name, w in fields:
+            if name in _TRAJECTORY_FIELDS:
+                self.a[name] = self.table[:, c] if name in _SCALAR_FIELDS else self.table[:, c:c + w]
+            c += w
 
     def trimmed(self) -> dict:
         return {k: v[: self.rows].copy() for k, v in self.a.items()}
@@ -168,7 +216,7 @@ class _Buffers:
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
              friction: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-             model: mujoco.MjModel | None = None) -> Trajectory:
+             model: mujoco.MjModel | None = None, controller_backend: str = "auto") -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds.
 
     Args:
@@ -180,12 +228,15 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         control_period: controller period [s], a whole number of timesteps (default: ``timestep``).
         integrator: "rk4" (default), "euler", "implicit" or "implicitfast".
         friction: "auto" (default), "native", "stage", "held" or "actuators"; see the module docstring.
-        recorder: optional ``snake_mj.recording.Recorder``; gets each sample as it is computed.
+        recorder: optional ``snake_mj.recording.Recorder``; gets the samples in blocks of
+            ``RECORD_BLOCK`` as they are computed (``append_block``), and the rest when the run ends,
+            however it ends.
         sample_every: keep (and record) every ``sample_every``-th control instant, and the last one;
             the controller still runs at every control period. 1 (default) keeps all; a larger value
             bounds the memory of long runs.
         progress: optional callable ``(t, duration)``, called about every 1 % of the run.
         model: optional prebuilt model (must match params, timestep, integrator and friction mode).
+        controller_backend: "auto" (default), "native" or "python"; see the module docstring.
 
     Returns:
         A ``Trajectory``; check ``status`` for runs that stopped early.
@@ -214,8 +265,11 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     motors, fr = plant.idx.motors, plant.friction
     n = params.n_links
 
+    fast = _native_form(controller_backend, controller, plant)
     if hasattr(controller, "reset"):
         controller.reset(control_period)
+    if fast is not None:
+        fast.reset()
     buf = _Buffers(n_ticks // sample_every + 2, n)
     a = buf.a
     status, message, details = "completed", "", {}
@@ -223,6 +277,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     unstable = [d.warning[w] for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                        mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
     progress_every = max(1, n_ticks // 100)
+    recorded = 0  # rows handed to the recorder
     started = time.perf_counter()
     if friction == "stage":
         context = stage_friction(d, fr)
@@ -230,63 +285,104 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         context = native.native_friction(m)
     else:
         context = contextlib.nullcontext()
+    # the C controller runs inside mj_step's own first forward pass when the C friction callback is
+    # installed (it calls it there), else by a call of its own between the steps
+    in_step = fast is not None and friction == "native" and fast.runs_in_step
+    if in_step:
+        from controllers.native import CODE, TICK
     try:
-        with context:
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(context)
+            ud = stack.enter_context(fast.in_step(control_period)) if in_step else None
             for k in range(n_ticks + 1):
                 t = k * control_period
-                cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
-                obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
-                fault = None
-                try:
-                    tau = np.asarray(controller(t, obs), dtype=float)
-                except ControllerFault as exc:
-                    fault, tau = exc, np.full(n - 1, np.nan)
-                except np.linalg.LinAlgError as exc:   # e.g. a mass matrix wrecked by a blow-up
-                    fault, tau = ControllerFault(f"linear algebra failed: {exc}"), np.full(n - 1, np.nan)
-                if tau.shape != (n - 1,):
-                    raise ValueError(f"controller returned torques of shape {tau.shape}, expected "
-                                     f"({n - 1},)")
-                finite = bool(np.isfinite(tau).all())
-                if k % sample_every == 0 or k == n_ticks or not finite:
-                    r = buf.rows
-                    _store_state(buf, t, cm, heading, q, cmv, hr, qd, theta)
-                    a["torques"][r] = tau
-                    info = getattr(controller, "last", None) if fault is None else None
-                    if info is not None:
-                        a["q_ref"][r], a["phi0"][r], a["theta_d"][r] = info.q_ref, info.phi0, info.theta_d
-                        a["heading_error"][r], a["cross_track"][r] = info.heading_error, info.cross_track
-                        a["sum_beta"][r], a["phi0_demanded"][r] = info.sum_beta, info.phi0_demanded
-                    elif fault is not None:
-                        a["sum_beta"][r] = fault.details.get("sum_beta", np.nan)
-                        a["phi0_demanded"][r] = fault.details.get("phi0_demanded", np.nan)
-                    buf.rows += 1
-                    if recorder is not None:
-                        _record(recorder, a, r, params)
-                if fault is not None:
-                    status, message = "controller_fault", f"t = {t:.4f} s: {fault}"
-                    details = {"t": t, **fault.details}
-                    break
-                if not finite:
-                    status, message = "controller_fault", f"t = {t:.4f} s: controller returned {tau}"
-                    details = {"t": t}
-                    break
+                steps = substeps  # physics steps still to take in this control period
+                if fast is not None:
+                    # the C controller: it checks the state (and MuJoCo's warnings) itself, so the
+                    # checks after the step below are left to it
+                    if ud is not None and k < n_ticks:
+                        ud[TICK] = k
+                        mujoco.mj_step(m, d)  # evaluates the controller at t_k, then integrates
+                        steps -= 1
+                        if ud[TICK] != -1.0:
+                            raise RuntimeError("the native controller did not run inside mj_step: "
+                                               "another control callback replaced the native one")
+                        code = int(ud[CODE])
+                    else:
+                        code = fast(t)
+                    if code == 1 or code == 2:
+                        status = "diverged"
+                        message = f"t = {t:.4f} s: " + ("the state became non-finite" if code == 1
+                                                        else _warned(d))
+                        details = {"t": t}
+                        break
+                    if code or k % sample_every == 0 or k == n_ticks:
+                        _store_native(buf, t, fast, faulted=code != 0)
+                    if code:
+                        status = "controller_fault"
+                        message = f"t = {t:.4f} s: native controller: {fast.explain(code)}"
+                        details = {"t": t, "code": code}
+                        break
+                else:
+                    cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
+                    obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+                    fault = None
+                    try:
+                        tau = np.asarray(controller(t, obs), dtype=float)
+                    except ControllerFault as exc:
+                        fault, tau = exc, np.full(n - 1, np.nan)
+                    except np.linalg.LinAlgError as exc:   # e.g. a mass matrix wrecked by a blow-up
+                        fault = ControllerFault(f"linear algebra failed: {exc}")
+                        tau = np.full(n - 1, np.nan)
+                    if tau.shape != (n - 1,):
+                        raise ValueError(f"controller returned torques of shape {tau.shape}, expected "
+                                         f"({n - 1},)")
+                    finite = bool(np.isfinite(tau).all())
+                    if k % sample_every == 0 or k == n_ticks or not finite:
+                        r = buf.rows
+                        _store_state(buf, t, cm, heading, q, cmv, hr, qd, theta)
+                        a["torques"][r] = tau
+                        info = getattr(controller, "last", None) if fault is None else None
+                        if info is not None:
+                            _store_info(buf, info.q_ref, info.phi0, info.theta_d, info.heading_error,
+                                        info.cross_track, info.sum_beta, info.phi0_demanded)
+                        elif fault is not None:
+                            a["sum_beta"][r] = fault.details.get("sum_beta", np.nan)
+                            a["phi0_demanded"][r] = fault.details.get("phi0_demanded", np.nan)
+                        buf.rows += 1
+                    if fault is not None:
+                        status, message = "controller_fault", f"t = {t:.4f} s: {fault}"
+                        details = {"t": t, **fault.details}
+                        break
+                    if not finite:
+                        status, message = "controller_fault", f"t = {t:.4f} s: controller returned {tau}"
+                        details = {"t": t}
+                        break
+                    d.ctrl[motors] = tau
+                if recorder is not None and buf.rows - recorded >= RECORD_BLOCK:
+                    _record(recorder, a, recorded, buf.rows, params)
+                    recorded = buf.rows
                 if progress is not None and k % progress_every == 0:
                     progress(t, duration)
                 if k == n_ticks:
                     break
-                d.ctrl[motors] = tau
-                for _ in range(substeps):
+                for _ in range(steps):
                     if friction == "held":
                         mujoco.mj_fwdPosition(m, d)
                         mujoco.mj_fwdVelocity(m, d)
                         fr.apply(m, d)
                     mujoco.mj_step(m, d)
-                if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-                    status = "diverged"
-                    message = f"t = {t + control_period:.4f} s: the state became non-finite"
-                    details = {"t": t + control_period}
-                    break
-                if any(w.number for w in unstable) or k % 1000 == 999 and _warned(d):
+                if fast is None:
+                    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+                        status = "diverged"
+                        message = f"t = {t + control_period:.4f} s: the state became non-finite"
+                        details = {"t": t + control_period}
+                        break
+                    if any(w.number for w in unstable):
+                        status, message = "diverged", f"t = {t + control_period:.4f} s: {_warned(d)}"
+                        details = {"t": t + control_period}
+                        break
+                if k % 1000 == 999 and _warned(d):
                     status, message = "diverged", f"t = {t + control_period:.4f} s: {_warned(d)}"
                     details = {"t": t + control_period}
                     break
@@ -295,10 +391,38 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     except KeyboardInterrupt:
         status = "interrupted"
         message = f"interrupted at t = {a['t'][max(buf.rows - 1, 0)]:.4f} s"
+    finally:  # the rows not yet handed over, however the run ended
+        if recorder is not None and buf.rows > recorded:
+            _record(recorder, a, recorded, buf.rows, params)
+    if fast is not None and hasattr(controller, "last"):
+        controller.last = fast.info()   # as after a Python run: the last instant's signals
     wall = time.perf_counter() - started
     if progress is not None and status == "completed":
         progress(duration, duration)
-    return Trajectory(**buf.trimmed(), status=status, message=message, details=details, wall_time=wall)
+    return Trajectory(**buf.trimmed(), status=status, message=message, details=details, wall_time=wall,
+                      controller_backend="native" if fast is not None else "python")
+
+
+def _store_info(buf: _Buffers, q_ref, phi0, theta_d, heading_error, cross_track, sum_beta,
+                phi0_demanded) -> None:
+    a, r = buf.a, buf.rows
+    a["q_ref"][r], a["phi0"][r], a["theta_d"][r] = q_ref, phi0, theta_d
+    a["heading_error"][r], a["cross_track"][r] = heading_error, cross_track
+    a["sum_beta"][r], a["phi0_demanded"][r] = sum_beta, phi0_demanded
+
+
+def _store_native(buf: _Buffers, t: float, fast, faulted: bool) -> None:
+    """Append the row of the C controller's last evaluation (state only, if it faulted)."""
+    r = buf.rows
+    row = buf.table[r]
+    row[0] = t
+    row[buf.record] = fast.record
+    if faulted:  # as a faulted Python controller: the state, and NaN for what it did not compute
+        a = buf.a
+        a["torques"][r] = a["q_ref"][r] = np.nan
+        for name in ("phi0", "theta_d", "heading_error", "cross_track", "phi0_demanded"):
+            a[name][r] = np.nan
+    buf.rows += 1
 
 
 def _store_state(buf: _Buffers, t, cm, heading, q, cmv, hr, qd, theta) -> None:
@@ -314,10 +438,12 @@ def _warned(d: mujoco.MjData) -> str:
     return ", ".join(bad)
 
 
-def _record(recorder, a: dict, r: int, params: SnakeParams) -> None:
-    theta = a["link_angles"][r]
-    recorder.append(
-        a["t"][r], cm=a["cm"][r], heading=a["heading"][r], theta_d=a["theta_d"][r],
-        heading_error=a["heading_error"][r], cross_track=a["cross_track"][r], q=a["joint_angles"][r],
-        q_ref=a["q_ref"][r], phi0=a["phi0"][r], torque=a["torques"][r],
-        link_cm=link_positions(a["cm"][r], theta, params.link_half_length), link_angle=theta)
+def _record(recorder, a: dict, lo: int, hi: int, params: SnakeParams) -> None:
+    """Hand rows lo..hi-1 to the recorder as one block."""
+    theta = a["link_angles"][lo:hi]
+    recorder.append_block(
+        a["t"][lo:hi], cm=a["cm"][lo:hi], heading=a["heading"][lo:hi], theta_d=a["theta_d"][lo:hi],
+        heading_error=a["heading_error"][lo:hi], cross_track=a["cross_track"][lo:hi],
+        q=a["joint_angles"][lo:hi], q_ref=a["q_ref"][lo:hi], phi0=a["phi0"][lo:hi],
+        torque=a["torques"][lo:hi],
+        link_cm=link_positions(a["cm"][lo:hi], theta, params.link_half_length), link_angle=theta)

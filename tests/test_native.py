@@ -328,10 +328,14 @@ def test_version_mismatch_is_refused():
 
 
 @needs_library
-def test_stale_build_is_refused(tmp_path, monkeypatch):
-    edited = tmp_path / "_cfriction.c"
-    edited.write_text(native._SOURCE.read_text() + "\n// edited\n" if native._SOURCE.is_file() else "x")
-    monkeypatch.setattr(native, "_SOURCE", edited)
+@pytest.mark.parametrize("which", range(3))
+def test_stale_build_is_refused(tmp_path, monkeypatch, which):
+    sources = list(native._SOURCES)
+    edited = tmp_path / sources[which].name
+    original = sources[which].read_text() if sources[which].is_file() else ""
+    edited.write_text(original + "\n// edited\n")
+    sources[which] = edited
+    monkeypatch.setattr(native, "_SOURCES", sources)
     with pytest.raises(native.NativeUnavailable, match="stale build"):
         native._load_library(native.library_path())
 

@@ -158,7 +158,7 @@ def test_observer_does_not_change_the_run():
     from snake_mj.scenario import Scenario
 
     sc = Scenario(duration=0.5)
-    plain = sc.simulate(sample_every=50)
+    plain = sc.simulate(sample_every=50, controller_backend="python")  # the observer wraps the Python one
     law = sc.replace(heading_law="paper", regularize=True).make_heading_law()
     observed = simulate(sc.params(), reproduce.PaperLawObserver(sc.make_controller(), law), sc.duration,
                         sc.initial_state(), sc.timestep, control_period=sc.control_period,
