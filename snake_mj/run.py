@@ -23,7 +23,7 @@ import numpy as np
 from snake_mj.params import ParameterError
 from snake_mj.progress import ProgressBar
 from snake_mj.scenario import GAMMA_LAWS, HEADING_LAW_NAMES, Scenario
-from snake_mj.sim import FRICTION_MODES
+from snake_mj.sim import CONTROLLER_BACKENDS, FRICTION_MODES
 
 __all__ = ["main", "summarize"]
 
@@ -64,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--friction", choices=FRICTION_MODES,
                    help="how friction reaches MuJoCo (default auto: the compiled callback at every "
                         "integrator stage if built, else the Python one; see snake_mj.sim)")
+    p.add_argument("--controller-backend", choices=CONTROLLER_BACKENDS, default="auto",
+                   help="evaluate the controller in C (native) or Python; auto (default): C when all its "
+                        "parts have a C form (see controllers.native)")
     p.add_argument("--c-t", type=float, help="tangential viscous friction c_t [N s/m] (default 1)")
     p.add_argument("--c-n", type=float, help="normal viscous friction c_n [N s/m] (default 20)")
     p.add_argument("--mu-t", type=float, help="tangential Coulomb coefficient (default 0)")
@@ -119,6 +122,7 @@ def summarize(traj, duration: float) -> dict:
         "simulated_time": sim_time,
         "wall_time": traj.wall_time,
         "real_time_factor": sim_time / traj.wall_time if traj.wall_time > 0 else None,
+        "controller_backend": traj.controller_backend,
         "final_cross_track": stat(lambda x: x[-1], e),
         "final_heading_error": stat(lambda x: x[-1], he),
         "last_quarter_max_abs_cross_track": stat(lambda x: np.abs(x).max(), e[quarter]),
@@ -134,7 +138,7 @@ def _print_summary(s: dict, save: Path | None) -> None:
 
     print(f"status: {s['status']}" + (f" ({s['message']})" if s["message"] else ""))
     print(f"simulated {f(s['simulated_time'], 's')} in {f(s['wall_time'], 's')} wall "
-          f"({f(s['real_time_factor'], 'x real time')})")
+          f"({f(s['real_time_factor'], 'x real time')}, {s['controller_backend']} controller)")
     print(f"cross-track error: final {f(s['final_cross_track'], 'm')}, last quarter max |e| "
           f"{f(s['last_quarter_max_abs_cross_track'], 'm')}, mean |e| "
           f"{f(s['last_quarter_mean_abs_cross_track'], 'm')}")
@@ -177,6 +181,7 @@ def _main(argv: list[str] | None) -> int:
         if args.summary_json:
             _check_writable(Path(args.summary_json), "--summary-json")
         record_every = _record_every(args.record_rate, scenario.control_period)
+        _check_backend(args.controller_backend, scenario)
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
 
@@ -192,7 +197,8 @@ def _main(argv: list[str] | None) -> int:
         recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
                             path_polyline=polyline, save=save, spawn=args.spawn, geometry_every=4)
     try:
-        traj = scenario.simulate(recorder=recorder, sample_every=record_every, progress=progress)
+        traj = scenario.simulate(recorder=recorder, sample_every=record_every, progress=progress,
+                                 controller_backend=args.controller_backend)
     finally:
         progress.close()
         if recorder is not None:
@@ -209,6 +215,20 @@ def _main(argv: list[str] | None) -> int:
     if not args.quiet:
         _print_summary(summary, save)
     return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(traj.status, EXIT_STOPPED)
+
+
+def _check_backend(backend: str, scenario: Scenario) -> None:
+    """ParameterError before anything is written if ``--controller-backend native`` cannot be had."""
+    if backend != "native":
+        return
+    from controllers.native import native_support
+    from snake_mj.sim import resolve_friction
+
+    why = native_support(scenario.make_controller())
+    if not why and resolve_friction(scenario.friction) == "actuators":
+        why = "the friction 'actuators' has no native friction for the C controller to map"
+    if why:
+        raise ParameterError("--controller-backend", backend, f"'auto' or 'python' ({why})")
 
 
 def _record_every(rate: float, control_period: float) -> int:

@@ -49,6 +49,30 @@ def test_short_slope_run_writes_the_contract(tmp_path):
     assert s["final_cm"] == pytest.approx(cm[-1].tolist())
 
 
+@pytest.mark.skipif(not __import__("snake_mj.native").native.available(), reason="no native library")
+def test_controller_backends_give_the_same_run(tmp_path):
+    runs = {}
+    for backend in ("native", "python"):
+        out, summary = tmp_path / f"{backend}.rrd", tmp_path / f"{backend}.json"
+        assert main(["--duration", "1", "--save", str(out), "--summary-json", str(summary), "--quiet",
+                     "--controller-backend", backend]) == 0
+        s = json.loads(summary.read_text())
+        assert s["controller_backend"] == backend
+        runs[backend] = rrd.read_series(out, "signals/cm")[1]
+    assert np.abs(runs["native"] - runs["python"]).max() < 1e-9
+
+
+@pytest.mark.parametrize("args,why", [(["--path", "sine"], "the path Sine has no C form"),
+                                      (["--friction", "actuators"], "no native friction")])
+def test_native_backend_without_a_c_form_exits_2_before_writing(tmp_path, capsys, args, why):
+    out = tmp_path / "never.rrd"
+    with pytest.raises(SystemExit) as exc:
+        main(args + ["--controller-backend", "native", "--save", str(out), "--quiet"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "controller-backend" in err and why in err and not out.exists()
+
+
 def test_record_rate_decimates_the_recording_not_the_run(tmp_path):
     out = tmp_path / "r.rrd"
     assert main(["--duration", "1", "--save", str(out), "--quiet", "--record-rate", "50"]) == 0
@@ -79,6 +103,7 @@ def test_paper_law_regularized_runs_and_says_so(tmp_path):
     (["--lookahead", "0"], "lookahead"), (["--path", "spiral"], "path"),
     (["--heading-law", "magic"], "heading-law"), (["--mu-n", "-0.5"], "mu_n"),
     (["--duration", "0.0015"], "duration"), (["--record-rate", "5000"], "record-rate"),
+    (["--controller-backend", "gpu"], "controller-backend"),
 ])
 def test_bad_input_exits_2_with_a_message(args, name, capsys):
     with pytest.raises(SystemExit) as exc:
