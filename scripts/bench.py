@@ -20,8 +20,10 @@ Sections:
     (``snake_mj.friction.stage_friction``); and the actuator model. From a Python loop (what
     ``snake_mj.sim`` pays) and from a C loop (``Batch(nsim=1).step(nstep=k)``; the batch refuses Python
     callbacks, so no C loop for the Python friction).
-(b) the closed-loop paper scenario ``Scenario(n_links=N, friction=mode).simulate()`` for the modes native,
-    stage and actuators, without recording (``sample_every=1``, the API default) and with a Rerun
+(b) the closed-loop paper scenario ``Scenario(n_links=N, friction=mode).simulate(controller_backend=b)``
+    for the friction modes native, stage and actuators and the controller backends native (the C form of
+    ``controllers.native``, the default) and python (not with actuators: the C form needs the C friction
+    map), without recording (``sample_every=1``, the API default) and with a Rerun
     ``Recorder`` writing a temporary .rrd at ``sample_every=10`` (what ``python -m snake_mj.run`` does at its
     default ``--record-rate 100`` Hz, with its ``geometry_every=4``; the time includes ``Recorder.close()``),
     once also at ``sample_every=1`` for N = 4: us per control step, real-time factor and the ratio to bare
@@ -34,13 +36,14 @@ Sections:
     integrated with DOP853 at rtol 1e-10, same zero-order hold): open loop for 10 s, N = 4 and 8, in the
     default mode, the other modes and "held"; the closed-loop paper scenario for N = 4.
 (e) profile of ``Scenario().simulate()`` (N = 4) in the default mode: cProfile's top functions by tottime
-    in us per control step, an in-loop breakdown (each call of interest timed in place, as a tree), and
-    isolated timings of single calls.
+    in us per control step; an in-loop breakdown of the Python controller (each call of interest timed in
+    place, as a tree; the C controller is one call, nothing to wrap inside it); and isolated timings of
+    single calls, among them the C controller's.
 
 Targets (the issue's): the N = 4 paper scenario with recording on costs no more than 3x bare stepping of
 ``models/snake4.xml`` at its integrator and timestep and runs at least 50x real time; N = 32 runs at least
 10x real time; the batch reaches at least half of bare MuJoCo stepping throughput on the same cores. They
-are checked against the default friction mode and printed as PASS/FAIL.
+are checked against the defaults (friction "auto", controller_backend "auto") and printed as PASS/FAIL.
 
 Times are wall-clock and best-of-repeats (runs of one section are interleaved round by round, so that a
 transient load hits every variant alike); on a shared machine they are noisy: the JSON records the load
@@ -80,9 +83,17 @@ from snake_mj.sim import resolve_friction  # noqa: E402
 
 SNAKE4_XML = ROOT / "models" / "snake4.xml"
 DEFAULT_MODE = resolve_friction("auto")
+#: what controller_backend="auto" runs the paper's controller with (its parts all have a C form)
+DEFAULT_BACKEND = "native" if native.available() else "python"
 CLOSED_LOOP_MODES = ("native", "stage", "actuators") if native.available() else ("stage", "actuators")
+
+
+def closed_loop_backends(mode: str) -> tuple[str, ...]:
+    """Controller backends measured with friction ``mode`` (the C controller needs the C friction map)."""
+    return ("native", "python") if native.available() and mode != "actuators" else ("python",)
 CLI_SAMPLE_EVERY = 10   # python -m snake_mj.run: --record-rate 100 Hz at the 1 kHz control rate
 CLI_GEOMETRY_EVERY = 4  # python -m snake_mj.run: Recorder(..., geometry_every=4)
+PAPER_LENGTH = "whole scenario"  # the key suffix of the runs of Sizes.paper_duration
 
 # the issue's targets
 TARGET_RATIO_TO_BARE = 3.0      # N = 4, recording on: <= 3x bare mj_step of models/snake4.xml
@@ -100,6 +111,7 @@ class Sizes:
     links: tuple             # (a), (b)
     closed_duration: float   # (b) simulated seconds per run
     closed_repeats: int
+    paper_duration: float    # (b) simulated seconds of the whole-scenario runs (200 s: the paper's)
     batch_n_sim: int         # (c) B of the main comparison
     batch_scan: tuple        # (c) B for the scan on all cores
     batch_duration: float    # (c) simulated seconds for batch_n_sim (scaled up for smaller B)
@@ -112,9 +124,9 @@ class Sizes:
 
 
 SIZES = {
-    "full": Sizes(10000, 3, (4, 8, 16, 32), 2.0, 3, 256, (16, 64, 256), 0.3, 4, 10.0, (4, 8), 2.0, 25, 2000),
-    "quick": Sizes(2000, 2, (4, 8, 16, 32), 0.5, 2, 256, (256,), 0.1, 2, 1.0, (4, 8), 0.5, 25, 300),
-    "smoke": Sizes(100, 1, (4, 32), 0.02, 1, 16, (8, 16), 0.01, 1, 0.02, (4,), 0.02, 10, 10),
+    "full": Sizes(10000, 3, (4, 8, 16, 32), 2.0, 3, 200.0, 256, (16, 64, 256), 0.3, 4, 10.0, (4, 8), 2.0, 25, 2000),
+    "quick": Sizes(2000, 2, (4, 8, 16, 32), 0.5, 2, 10.0, 256, (256,), 0.1, 2, 1.0, (4, 8), 0.5, 25, 300),
+    "smoke": Sizes(100, 1, (4, 32), 0.02, 1, 0.03, 16, (8, 16), 0.01, 1, 0.02, (4,), 0.02, 10, 10),
 }
 
 
@@ -204,11 +216,13 @@ def section_bare(sizes: Sizes) -> dict:
 
 # ---------------------------------------------------------------------------------------- (b)
 
-def _run_closed_loop(n: int, mode: str, duration: float, record: bool, sample_every: int) -> dict:
+def _run_closed_loop(n: int, mode: str, backend: str, duration: float, record: bool,
+                     sample_every: int) -> dict:
     """One run: wall time of the loop (+ Recorder.close() when recording), status, .rrd size."""
     scenario = Scenario(n_links=n, duration=duration, friction=mode)
     if not record:
-        traj = scenario.simulate(sample_every=sample_every)
+        traj = scenario.simulate(sample_every=sample_every, controller_backend=backend)
+        assert traj.controller_backend == backend, (traj.controller_backend, backend)
         return {"seconds": traj.wall_time, "loop_seconds": traj.wall_time, "close_seconds": 0.0,
                 "status": traj.status, "rrd_bytes": 0}
     from snake_mj.recording import Recorder
@@ -220,7 +234,8 @@ def _run_closed_loop(n: int, mode: str, duration: float, record: bool, sample_ev
                        path_polyline=scenario.make_path().polyline(-3.0, 10.0, 100), save=save,
                        geometry_every=CLI_GEOMETRY_EVERY)
         try:
-            traj = scenario.simulate(recorder=rec, sample_every=sample_every)
+            traj = scenario.simulate(recorder=rec, sample_every=sample_every, controller_backend=backend)
+            assert traj.controller_backend == backend, (traj.controller_backend, backend)
         finally:
             t0 = time.perf_counter()
             rec.close()
@@ -232,30 +247,42 @@ def _run_closed_loop(n: int, mode: str, duration: float, record: bool, sample_ev
 
 def section_closed_loop(sizes: Sizes, bare: dict) -> dict:
     configs = {}
+    short = sizes.closed_duration
     for n in sizes.links:
         for mode in CLOSED_LOOP_MODES:
-            configs[f"N={n} {mode}"] = (n, mode, False, 1)
-            configs[f"N={n} {mode} rec"] = (n, mode, True, CLI_SAMPLE_EVERY)
-    for mode in dict.fromkeys((DEFAULT_MODE, "stage")):  # "stage": like for like with the earlier bench
-        configs[f"N=4 {mode} rec sample_every=1"] = (4, mode, True, 1)
+            for backend in closed_loop_backends(mode):
+                configs[f"N={n} {mode} {backend}"] = (n, mode, backend, False, 1, short)
+                configs[f"N={n} {mode} {backend} rec"] = (n, mode, backend, True, CLI_SAMPLE_EVERY, short)
+    # the default with every sample recorded, and "stage python": like for like with the first bench
+    for mode, backend in dict.fromkeys(((DEFAULT_MODE, DEFAULT_BACKEND), ("stage", "python"))):
+        configs[f"N=4 {mode} {backend} rec sample_every=1"] = (4, mode, backend, True, 1, short)
+    # the whole paper scenario (what `python -m snake_mj.run` runs), in the defaults: the targets
+    for n in (4, 32):
+        for record in (True, False):
+            key = f"N={n} {DEFAULT_MODE} {DEFAULT_BACKEND}{' rec' if record else ''} {PAPER_LENGTH}"
+            configs[key] = (n, DEFAULT_MODE, DEFAULT_BACKEND, record, CLI_SAMPLE_EVERY if record else 1,
+                            sizes.paper_duration)
     best: dict[str, dict] = {}
-    for _ in range(sizes.closed_repeats):  # round by round, so a transient load hits every variant alike
-        for key, (n, mode, record, every) in configs.items():
-            r = _run_closed_loop(n, mode, sizes.closed_duration, record, every)
+    for round_ in range(sizes.closed_repeats):  # round by round: a transient load hits every variant alike
+        for key, (n, mode, backend, record, every, duration) in configs.items():
+            if duration > short and key in best and round_ < sizes.closed_repeats - 1:
+                continue  # the long runs: twice, in the first and the last round
+            r = _run_closed_loop(n, mode, backend, duration, record, every)
             if key not in best or r["seconds"] < best[key]["seconds"]:
                 best[key] = r
     control_period = Scenario().control_period
-    ticks = round(sizes.closed_duration / control_period)
     physics_row = {"native": "C friction", "stage": "Python friction", "actuators": "actuators"}
     out = {}
-    for key, (n, mode, record, every) in configs.items():
+    for key, (n, mode, backend, record, every, duration) in configs.items():
         r = best[key]
+        ticks = round(duration / control_period)
         us = r["seconds"] / ticks * 1e6
         bare_key = "snake4.xml" if n == 4 else f"N={n}"
         physics_us = bare[f"N={n} {physics_row[mode]}"]["python_loop_us"]
         out[key] = {
-            "n_links": n, "friction": mode, "recording": record, "sample_every": every,
-            "duration_s": sizes.closed_duration, "control_steps": ticks, "status": r["status"],
+            "n_links": n, "friction": mode, "controller_backend": backend, "recording": record,
+            "sample_every": every,
+            "duration_s": duration, "control_steps": ticks, "status": r["status"],
             "us_per_control_step": us, "real_time_factor": control_period / (us * 1e-6),
             "bare_model": bare_key, "bare_us": bare[bare_key]["python_loop_us"],
             "ratio_to_bare": us / bare[bare_key]["python_loop_us"],
@@ -597,7 +624,8 @@ def in_loop_profile(scenario: Scenario) -> tuple[list[dict], float, list[str]]:
         controller = _TimedController(scenario.make_controller(), clock)
         traj = simulate(scenario.params(), controller, scenario.duration, scenario.initial_state(),
                         scenario.timestep, control_period=scenario.control_period,
-                        integrator=scenario.integrator, friction=scenario.friction)
+                        integrator=scenario.integrator, friction=scenario.friction,
+                        controller_backend="python")
     finally:
         for owner, name, original in reversed(saved):
             setattr(owner, name, original)
@@ -650,16 +678,19 @@ def section_profile(sizes: Sizes) -> dict:
 
     duration = sizes.profile_duration
     ticks = round(duration / Scenario().control_period)
-    out = {"duration_s": duration, "default_mode": DEFAULT_MODE}
-    default = Scenario(duration=duration)  # friction "auto"
+    out = {"duration_s": duration, "default_mode": DEFAULT_MODE, "default_backend": DEFAULT_BACKEND}
+    default = Scenario(duration=duration)  # friction "auto", controller_backend "auto"
     out["cprofile"] = cprofile_top(default, sizes.profile_top)
     out["unprofiled_us_per_control_step"] = min(default.simulate().wall_time for _ in range(3)) / ticks * 1e6
+    # the in-loop breakdown wraps Python functions: it measures the Python controller
     for mode in dict.fromkeys((DEFAULT_MODE, "stage")):
         scenario = Scenario(duration=duration, friction=mode)
-        plain = min(scenario.simulate().wall_time for _ in range(2)) / ticks * 1e6
+        plain = min(scenario.simulate(controller_backend="python").wall_time
+                    for _ in range(2)) / ticks * 1e6
         # the quietest of three wrapped runs (another process may hold a core for a while)
         rows, loop_us, missing = min((in_loop_profile(scenario) for _ in range(3)), key=lambda r: r[1])
-        out[f"in-loop {mode}"] = {"friction": mode, "loop_us_per_control_step_unwrapped": plain,
+        out[f"in-loop {mode}"] = {"friction": mode, "controller_backend": "python",
+                                  "loop_us_per_control_step_unwrapped": plain,
                                   "loop_us_per_control_step_wrapped": loop_us, "rows": rows,
                                   "not_wrapped": missing}
 
@@ -695,8 +726,17 @@ def section_profile(sizes: Sizes) -> dict:
         "controller(t, obs) (whole paper controller)": _us(lambda: ctrl(0.5, obs), number),
     }
     if native.available():
+        from controllers.native import compile_controller
+
         with native.native_friction(m):
             iso["mj_step (snake4.xml, C friction callback)"] = _us(lambda: mujoco.mj_step(m, d), number)
+        fast = compile_controller(scenario.make_controller(), plant)
+        iso["native controller call (whole paper controller in C, incl. ctypes)"] = _us(lambda: fast(0.5),
+                                                                                          number)
+        iso["mj_fwdActuation + mj_fwdAcceleration"] = _us(
+            lambda: (mujoco.mj_fwdActuation(m, d), mujoco.mj_fwdAcceleration(m, d)), number)
+        writer = native.writer(m)
+        iso["C friction into xfrc_applied (one direct call)"] = _us(lambda: writer(d), number)
     out["isolated_us"] = iso
     return out
 
@@ -709,30 +749,33 @@ def evaluate_targets(results: dict) -> list[dict]:
     batch = results.get("c_batch")
     out = []
     if closed:
-        r4 = closed.get(f"N=4 {DEFAULT_MODE} rec")
+        r4 = closed.get(f"N=4 {DEFAULT_MODE} {DEFAULT_BACKEND} rec {PAPER_LENGTH}")
+        defaults = f"{DEFAULT_MODE} friction, {DEFAULT_BACKEND} controller"
         if r4:
             bare4 = bare["snake4.xml"]["python_loop_us"]
             budget = TARGET_RATIO_TO_BARE * bare4
             out.append({
-                "target": f"N=4, recording on ({DEFAULT_MODE}, sample_every={CLI_SAMPLE_EVERY}): <= "
-                          f"{TARGET_RATIO_TO_BARE:g}x bare mj_step of models/snake4.xml (RK4, 1 ms)",
+                "target": f"N=4, {r4['duration_s']:g} s scenario, recording on ({defaults}, sample_every="
+                          f"{CLI_SAMPLE_EVERY}): <= {TARGET_RATIO_TO_BARE:g}x bare mj_step of models/snake4.xml "
+                          "(RK4, 1 ms)",
                 "measured": r4["ratio_to_bare"], "limit": TARGET_RATIO_TO_BARE,
                 "pass": r4["ratio_to_bare"] <= TARGET_RATIO_TO_BARE,
                 "detail": f"{r4['us_per_control_step']:.1f} us per control step against a budget of "
                           f"{TARGET_RATIO_TO_BARE:g} x {bare4:.2f} = {budget:.1f} us"})
             out.append({
-                "target": f"N=4, recording on ({DEFAULT_MODE}, sample_every={CLI_SAMPLE_EVERY}): >= "
-                          f"{TARGET_RTF_N4:g}x real time",
+                "target": f"N=4, {r4['duration_s']:g} s scenario, recording on ({defaults}, sample_every="
+                          f"{CLI_SAMPLE_EVERY}): >= {TARGET_RTF_N4:g}x real time",
                 "measured": r4["real_time_factor"], "limit": TARGET_RTF_N4,
                 "pass": r4["real_time_factor"] >= TARGET_RTF_N4,
                 "detail": f"{r4['us_per_control_step']:.1f} us per 1 ms control step; {TARGET_RTF_N4:g}x "
                           f"needs <= {1e3 / TARGET_RTF_N4:.1f} us"})
         for suffix, what in ((" rec", f"recording on, sample_every={CLI_SAMPLE_EVERY}"),
                              ("", "no recording")):
-            r32 = closed.get(f"N=32 {DEFAULT_MODE}{suffix}")
+            r32 = closed.get(f"N=32 {DEFAULT_MODE} {DEFAULT_BACKEND}{suffix} {PAPER_LENGTH}")
             if r32:
                 out.append({
-                    "target": f"N=32, {what} ({DEFAULT_MODE}): >= {TARGET_RTF_N32:g}x real time",
+                    "target": f"N=32, {r32['duration_s']:g} s scenario, {what} ({defaults}): >= "
+                              f"{TARGET_RTF_N32:g}x real time",
                     "measured": r32["real_time_factor"], "limit": TARGET_RTF_N32,
                     "pass": r32["real_time_factor"] >= TARGET_RTF_N32,
                     "detail": f"{r32['us_per_control_step']:.1f} us per 1 ms control step; "

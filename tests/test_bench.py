@@ -68,12 +68,18 @@ def test_closed_loop(bench):
     r = bench[0]
     b, default = r["b_closed_loop"], r["default_friction_mode"]
     modes = ("native", "stage", "actuators") if native.available() else ("stage", "actuators")
-    keys = {f"N={n} {m}{rec}" for n in LINKS for m in modes for rec in ("", " rec")}
-    keys |= {f"N=4 {default} rec sample_every=1", "N=4 stage rec sample_every=1"}
+    backends = {m: ("native", "python") if native.available() and m != "actuators" else ("python",)
+                for m in modes}
+    keys = {f"N={n} {m} {be}{rec}" for n in LINKS for m in modes for be in backends[m]
+            for rec in ("", " rec")}
+    default_backend = "native" if native.available() else "python"
+    keys |= {f"N=4 {default} {default_backend} rec sample_every=1", "N=4 stage python rec sample_every=1"}
+    keys |= {f"N={n} {default} {default_backend}{rec} whole scenario" for n in (4, 32) for rec in ("", " rec")}
     assert set(b) == keys
     for k, v in b.items():
         assert v["status"] == "completed", k
-        assert v["sample_every"] == (10 if k.endswith(" rec") else 1), k
+        assert v["controller_backend"] == k.split()[2], k
+        assert v["sample_every"] == (10 if " rec" in k and "sample_every=1" not in k else 1), k
         assert v["bare_model"] == ("snake4.xml" if v["n_links"] == 4 else f"N={v['n_links']}")
         for field in ("us_per_control_step", "real_time_factor", "bare_us", "ratio_to_bare", "physics_us",
                       "loop_us_per_control_step"):
