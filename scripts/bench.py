@@ -730,10 +730,19 @@ def section_profile(sizes: Sizes) -> dict:
 
         with native.native_friction(m):
             iso["mj_step (snake4.xml, C friction callback)"] = _us(lambda: mujoco.mj_step(m, d), number)
+        from controllers.native import TICK
+
         fast = compile_controller(scenario.make_controller(), plant)
-        iso["native controller call (whole paper controller in C, incl. ctypes)"] = _us(lambda: fast(0.5),
-                                                                                          number)
-        iso["mj_fwdActuation + mj_fwdAcceleration"] = _us(
+        iso["C controller, separate call (runs the position and velocity stages itself)"] = _us(
+            lambda: fast(0.5), number)
+
+        with native.native_friction(m), fast.in_step(scenario.control_period) as ud:
+            def armed_step():
+                ud[TICK] = 0
+                mujoco.mj_step(m, d)
+            iso["mj_step (snake4.xml, C friction callback) with the C controller armed inside"] = _us(
+                armed_step, number)
+        iso["mj_fwdActuation + mj_fwdAcceleration (Plant.dynamics's route to tau_f)"] = _us(
             lambda: (mujoco.mj_fwdActuation(m, d), mujoco.mj_fwdAcceleration(m, d)), number)
         writer = native.writer(m)
         iso["C friction into xfrc_applied (one direct call)"] = _us(lambda: writer(d), number)
