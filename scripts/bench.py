@@ -61,6 +61,7 @@ import math
 import os
 import platform
 import pstats
+import subprocess
 import sys
 import tempfile
 import time
@@ -380,6 +381,10 @@ def section_batch(sizes: Sizes, threads: tuple[int, ...], bare: dict) -> dict:
            "rows": {}}
     if native.available():
         out["c_friction_in_batch"] = out_check
+    procs = out["single_path_processes"] = _single_path_processes(max(threads), sizes.paper_duration)
+    # best[...] is seconds per snake-step of bare Batch stepping on all threads
+    procs["ratio_to_bare_batch"] = procs["steps_per_s"] * best[f"B={B} {max(threads)} thr: bare Batch step() "
+                                                               "per period"]
     rows = out["rows"]
     for k, s in best.items():
         rows[k] = {"n_sim": n_sims[k], "steps_per_s": 1.0 / s, "us_per_snake_step": s * 1e6}
@@ -401,6 +406,23 @@ def section_batch(sizes: Sizes, threads: tuple[int, ...], bare: dict) -> dict:
             v["ratio_to_single_thread_x_threads"] = (v["steps_per_s"] / single["steps_per_s"]
                                                      if single else None)
     return out
+
+
+def _single_path_processes(n_proc: int, duration: float) -> dict:
+    """n_proc processes at once, each the default single run (C controller if available) of the paper
+    scenario for ``duration`` s at sample_every=10: simulated steps per second over all of them (the sum of
+    the per-process rates of their simulation loops, which overlap: the processes start together)."""
+    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); from snake_mj.scenario import Scenario; "
+            f"tr = Scenario(duration={duration!r}).simulate(sample_every={CLI_SAMPLE_EVERY}); "
+            "print(json.dumps([tr.wall_time, tr.controller_backend, tr.status]))")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(ROOT)], stdout=subprocess.PIPE, text=True)
+             for _ in range(n_proc)]
+    results = [json.loads(p.communicate()[0]) for p in procs]
+    steps = round(duration / Scenario().control_period)
+    rates = [steps / wall for wall, _, _ in results]
+    return {"processes": n_proc, "duration_s": duration, "controller_backend": results[0][1],
+            "statuses": [r[2] for r in results], "per_process_steps_per_s": rates,
+            "steps_per_s": sum(rates)}
 
 
 def _c_friction_in_batch(model: mujoco.MjModel, nthread: int, n_sim: int = 8, steps: int = 200) -> dict:
@@ -888,6 +910,11 @@ def main(argv=None) -> int:
                      [[k, f"{v['steps_per_s']:.3g}", f"{v['us_per_snake_step']:.2f}",
                        _f(v["ratio_to_bare_batch"], ".2f"), _f(v["ratio_to_single_thread_x_threads"], ".2f")]
                       for k, v in bt["rows"].items()])
+        sp = bt["single_path_processes"]
+        print(f"  {sp['processes']} processes at once, each the single path ({sp['controller_backend']} "
+              f"controller, {sp['duration_s']:g} s scenario): {sp['steps_per_s']:.3g} simulated steps/s over "
+              f"all ({', '.join(f'{r:.3g}' for r in sp['per_process_steps_per_s'])}), "
+              f"{sp['ratio_to_bare_batch']:.2f} of bare Batch stepping on {max(bt['threads'])} threads")
         if "c_friction_in_batch" in bt:
             ch = bt["c_friction_in_batch"]
             print(f"  C friction callback inside Batch.step ({ch['nthread']} threads, {ch['n_sim']} snakes, "

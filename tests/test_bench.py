@@ -104,6 +104,10 @@ def test_batch(bench):
         check = c["c_friction_in_batch"]
         _nonnegative(check["max_abs_difference_with_callback"], "c_friction_in_batch with")
         _positive(check["max_abs_difference_without_friction"], "c_friction_in_batch without")
+    procs = c["single_path_processes"]
+    assert procs["processes"] == max(threads) and procs["statuses"] == ["completed"] * max(threads)
+    for rate in procs["per_process_steps_per_s"] + [procs["steps_per_s"], procs["ratio_to_bare_batch"]]:
+        _positive(rate, "c single_path_processes")
     for k, v in c["rows"].items():
         for field in ("steps_per_s", "us_per_snake_step"):
             _positive(v[field], f"c {k} {field}")
