@@ -40,6 +40,10 @@
 
 #include "_csnake.h"
 
+#ifndef M_PI  // not in strict C or MSVC's math.h
+#define M_PI 3.14159265358979323846
+#endif
+
 // layout of the configuration (format 1); keep in sync with controllers/native.py
 enum {
   K_FORMAT = 0,

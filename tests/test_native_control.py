@@ -310,3 +310,26 @@ def test_a_model_without_the_userdata_cannot_run_in_step():
     assert not fast.runs_in_step
     with pytest.raises(ValueError, match="userdata"), fast.in_step(1e-3):
         pass
+
+
+def test_runs_in_threads_at_once_equal_runs_one_after_the_other():
+    """The callback is process-global; each run arms its own data, so concurrent runs do not mix."""
+    import threading
+
+    params = [SnakeParams(), SnakeParams(c_n=30.0), SnakeParams(n_links=6)]
+    starts = [SnakeState.straight(p.n_links, cm=(3.0, 2.0 - i)) for i, p in enumerate(params)]
+
+    def run(i):
+        return simulate(params[i], CONTROLLERS["slope-pd"](), 1.0, starts[i], sample_every=10)
+
+    alone = [run(i) for i in range(3)]
+    together = [None] * 3
+    threads = [threading.Thread(target=lambda i=i: together.__setitem__(i, run(i))) for i in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for a, b in zip(alone, together):
+        assert b.controller_backend == "native" and b.completed
+        np.testing.assert_array_equal(a.cm, b.cm)
+        np.testing.assert_array_equal(a.torques, b.torques)
