@@ -215,10 +215,11 @@ class NativeController:
 
     @property
     def runs_in_step(self) -> bool:
-        """True if the model has the userdata that lets the controller run inside ``mj_step``."""
+        """True if the model has the userdata that lets the controller run inside ``mj_step`` (and this
+        controller's address fits a double exactly, as it does on every common platform)."""
         from snake_mj.model import CONTROL_USERDATA
 
-        return self._plant.model.nuserdata >= CONTROL_USERDATA
+        return self._plant.model.nuserdata >= CONTROL_USERDATA and self._address < 2**53
 
     @contextlib.contextmanager
     def in_step(self, control_period: float):

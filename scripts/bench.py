@@ -61,7 +61,6 @@ import math
 import os
 import platform
 import pstats
-import subprocess
 import sys
 import tempfile
 import time
@@ -409,20 +408,21 @@ def section_batch(sizes: Sizes, threads: tuple[int, ...], bare: dict) -> dict:
 
 
 def _single_path_processes(n_proc: int, duration: float) -> dict:
-    """n_proc processes at once, each the default single run (C controller if available) of the paper
-    scenario for ``duration`` s at sample_every=10: simulated steps per second over all of them (the sum of
-    the per-process rates of their simulation loops, which overlap: the processes start together)."""
-    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); from snake_mj.scenario import Scenario; "
-            f"tr = Scenario(duration={duration!r}).simulate(sample_every={CLI_SAMPLE_EVERY}); "
-            "print(json.dumps([tr.wall_time, tr.controller_backend, tr.status]))")
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(ROOT)], stdout=subprocess.PIPE, text=True)
-             for _ in range(n_proc)]
-    results = [json.loads(p.communicate()[0]) for p in procs]
+    """``snake_mj.sweep`` of n_proc default paper scenarios of ``duration`` s on n_proc worker processes
+    (the single path, with the C controller when available, at sample_every=10): simulated steps per
+    second over all runs (the sum of the rates of their simulation loops, which overlap: the workers
+    start together) and the wall time of the whole sweep call, worker start-up included."""
+    from snake_mj.sweep import sweep
+
+    t0 = time.perf_counter()
+    runs = sweep([Scenario(duration=duration)] * n_proc, processes=n_proc, sample_every=CLI_SAMPLE_EVERY)
+    wall = time.perf_counter() - t0
     steps = round(duration / Scenario().control_period)
-    rates = [steps / wall for wall, _, _ in results]
-    return {"processes": n_proc, "duration_s": duration, "controller_backend": results[0][1],
-            "statuses": [r[2] for r in results], "per_process_steps_per_s": rates,
-            "steps_per_s": sum(rates)}
+    rates = [steps / r.wall_time for r in runs]
+    return {"processes": n_proc, "duration_s": duration, "controller_backend": runs[0].controller_backend,
+            "statuses": [r.status for r in runs], "per_process_steps_per_s": rates,
+            "steps_per_s": sum(rates), "sweep_wall_s": wall,
+            "steps_per_s_end_to_end": n_proc * steps / wall}
 
 
 def _c_friction_in_batch(model: mujoco.MjModel, nthread: int, n_sim: int = 8, steps: int = 200) -> dict:
@@ -911,10 +911,12 @@ def main(argv=None) -> int:
                        _f(v["ratio_to_bare_batch"], ".2f"), _f(v["ratio_to_single_thread_x_threads"], ".2f")]
                       for k, v in bt["rows"].items()])
         sp = bt["single_path_processes"]
-        print(f"  {sp['processes']} processes at once, each the single path ({sp['controller_backend']} "
+        print(f"  snake_mj.sweep, {sp['processes']} processes, each the single path ({sp['controller_backend']} "
               f"controller, {sp['duration_s']:g} s scenario): {sp['steps_per_s']:.3g} simulated steps/s over "
               f"all ({', '.join(f'{r:.3g}' for r in sp['per_process_steps_per_s'])}), "
-              f"{sp['ratio_to_bare_batch']:.2f} of bare Batch stepping on {max(bt['threads'])} threads")
+              f"{sp['ratio_to_bare_batch']:.2f} of bare Batch stepping on {max(bt['threads'])} threads; "
+              f"{sp['steps_per_s_end_to_end']:.3g} steps/s over the whole sweep call, worker start-up "
+              f"included ({sp['sweep_wall_s']:.2f} s)")
         if "c_friction_in_batch" in bt:
             ch = bt["c_friction_in_batch"]
             print(f"  C friction callback inside Batch.step ({ch['nthread']} threads, {ch['n_sim']} snakes, "

@@ -25,6 +25,9 @@ class ParameterError(ValueError):
         self.accepted = accepted
         super().__init__(f"{name} = {value!r} is invalid; accepted: {accepted}")
 
+    def __reduce__(self):  # picklable, e.g. back from a worker process (snake_mj.sweep)
+        return type(self), (self.name, self.value, self.accepted)
+
 
 def check_finite(name: str, value: float) -> float:
     """Return ``value`` as float, or raise ParameterError if it is not a finite real number."""

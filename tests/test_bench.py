@@ -106,7 +106,8 @@ def test_batch(bench):
         _positive(check["max_abs_difference_without_friction"], "c_friction_in_batch without")
     procs = c["single_path_processes"]
     assert procs["processes"] == max(threads) and procs["statuses"] == ["completed"] * max(threads)
-    for rate in procs["per_process_steps_per_s"] + [procs["steps_per_s"], procs["ratio_to_bare_batch"]]:
+    for rate in procs["per_process_steps_per_s"] + [procs["steps_per_s"], procs["ratio_to_bare_batch"],
+                                                    procs["steps_per_s_end_to_end"], procs["sweep_wall_s"]]:
         _positive(rate, "c single_path_processes")
     for k, v in c["rows"].items():
         for field in ("steps_per_s", "us_per_snake_step"):
