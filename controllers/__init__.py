@@ -5,6 +5,8 @@
 * ``heading``: heading laws for the offset phi0: the paper's (eqs. 32, 34, 37, 40) and a saturated PD.
 * ``guidance``: line-of-sight guidance (eqs. 57-58) with an explicit law for the path variable gamma.
 * ``path_following``: all of the above composed into one controller.
+* ``native``: the same controller, built from the stock parts, evaluated in C (imported on its own:
+  ``from controllers import native``; ``snake_mj.simulate`` uses it by default where it applies).
 """
 
 from controllers.gait import JointGains, Serpenoid, joint_law

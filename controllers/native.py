@@ -45,7 +45,7 @@ from controllers.heading import SaturatedHeadingPD, ZeroOffset
 from controllers.path_following import ControlInfo, GaitController, PathFollowingController
 from snake_mj.state import head_offset_coefficients
 
-__all__ = ["NativeController", "compile_controller", "native_support", "CODES"]
+__all__ = ["CODE", "CODES", "NativeController", "TICK", "compile_controller", "native_support"]
 
 # configuration layout, format 1 (the K_* enum of _ccontrol.c)
 _FORMAT = 1
@@ -177,8 +177,10 @@ class NativeController:
         m, d, idx = plant.model, plant.data, plant.idx
         n = plant.params.n_links
         fields = native.control_record_fields(n)
+        names = [name for name, _ in fields]
+        header = sum(w for _, w in fields[:names.index("torques")])  # the O_* entries before the arrays
         if lib.snake_control_format() != _FORMAT or lib.snake_control_header() != len(_HEADER) or \
-                lib.snake_control_record_header() != sum(w for _, w in fields[:10]) or \
+                lib.snake_control_record_header() != header or \
                 lib.snake_control_record_size(n) != sum(w for _, w in fields):
             raise RuntimeError("the native controller's layout differs from controllers/native.py and "
                                "snake_mj.native.control_record_fields")
