@@ -24,8 +24,9 @@
 // through d->userdata (see _ccontrol.c); unarmed, that costs one comparison.
 //
 // Only the headers of MuJoCo are used (struct layouts; the controller reaches mj_* functions through
-// pointers handed over at run time): the library has no link-time dependency on libmujoco. The layouts change between releases, hence snake_friction_mj_version(): the
-// Python loader refuses the library unless it equals mujoco.mj_version() at run time.
+// pointers handed over at run time): the library has no link-time dependency on libmujoco. The layouts
+// change between releases, hence snake_friction_mj_version(): the Python loader refuses the library
+// unless it equals mujoco.mj_version() at run time.
 
 #include <math.h>
 #include <string.h>

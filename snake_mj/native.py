@@ -1,4 +1,5 @@
-"""Link friction (eqs. 10-16) as a native MuJoCo control callback, compiled C with no Python in the loop.
+"""The native library ``snake_mj/_csnake``: link friction (eqs. 10-16) as a MuJoCo control callback, and
+the controller in C (``controllers.native``), compiled, with no Python in the loop.
 
 ``snake_mj/_cfriction.c`` implements exactly ``snake_mj.friction.LinkFriction.apply`` (viscous and
 smooth-sign Coulomb friction written into the link rows of ``xfrc_applied``) as an ``mjcb_control``
@@ -22,8 +23,16 @@ compiler the install still succeeds and this module reports why it is unavailabl
 build it in place with ``python setup.py build_ext --inplace`` (or ``pip install -e .``). When the source
 tree shadows an installed snake-mj (e.g. tests run from the repository root), the installed copy of the
 library is used. A library is refused unless it was compiled against the MuJoCo headers of the version
-running now (struct layouts change between releases) and, where ``_cfriction.c`` is beside this file,
-from that very source.
+running now (struct layouts change between releases) and, where its sources (``_csnake.h``,
+``_cfriction.c``, ``_ccontrol.c``) are beside this file, from those very sources.
+
+The controller (``snake_mj/_ccontrol.c``, used through ``controllers.native``) calls four MuJoCo
+functions: ``mj_fwdPosition``, ``mj_fwdVelocity``, ``mj_fullM`` and ``mj_applyFT``. The library does not
+link against libmujoco; on loading, this module opens the libmujoco of the installed ``mujoco`` package
+(the copy the bindings use: opening it again returns the same one) and hands those functions over as
+pointers. The same callback that writes the friction also evaluates the controller inside ``mj_step``
+when the simulation loop arms it (``controllers.native.NativeController.in_step``); unarmed, that is
+one comparison per stage.
 
 MuJoCo's control callback is process-global: while ``native_friction`` is active, the Python per-stage
 friction (``snake_mj.friction.stage_friction``) cannot be, and vice versa.
@@ -44,8 +53,8 @@ import mujoco
 from snake_mj import friction as _friction
 from snake_mj.model import FRICTION_NUMERIC, FRICTION_NUMERIC_FORMAT, link_name
 
-__all__ = ["NativeUnavailable", "available", "control_record_fields", "why_unavailable", "library_path", "check_model",
-           "native_friction", "is_active", "writer"]
+__all__ = ["NativeUnavailable", "available", "control_record_fields", "why_unavailable", "library_path",
+           "check_model", "native_friction", "is_active", "writer"]
 
 _STEM = "_csnake"
 _HERE = Path(__file__).resolve().parent
