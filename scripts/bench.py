@@ -774,6 +774,14 @@ def section_profile(sizes: Sizes) -> dict:
 
 # --------------------------------------------------------------------------------------- targets
 
+def _rtf_target(what: str, row: dict, limit: float) -> dict:
+    """The real-time-factor target ``limit`` for the closed-loop row ``row`` of section (b)."""
+    return {"target": f"{what}: >= {limit:g}x real time", "measured": row["real_time_factor"],
+            "limit": limit, "pass": row["real_time_factor"] >= limit,
+            "detail": f"{row['us_per_control_step']:.1f} us per 1 ms control step; {limit:g}x needs "
+                      f"<= {1e3 / limit:.1f} us"}
+
+
 def evaluate_targets(results: dict) -> list[dict]:
     """The issue's targets, PASS/FAIL, from sections (a)-(c) (those that ran)."""
     bare, closed = results["a_bare_mj_step"], results.get("b_closed_loop")
@@ -793,24 +801,14 @@ def evaluate_targets(results: dict) -> list[dict]:
                 "pass": r4["ratio_to_bare"] <= TARGET_RATIO_TO_BARE,
                 "detail": f"{r4['us_per_control_step']:.1f} us per control step against a budget of "
                           f"{TARGET_RATIO_TO_BARE:g} x {bare4:.2f} = {budget:.1f} us"})
-            out.append({
-                "target": f"N=4, {r4['duration_s']:g} s scenario, recording on ({defaults}, sample_every="
-                          f"{CLI_SAMPLE_EVERY}): >= {TARGET_RTF_N4:g}x real time",
-                "measured": r4["real_time_factor"], "limit": TARGET_RTF_N4,
-                "pass": r4["real_time_factor"] >= TARGET_RTF_N4,
-                "detail": f"{r4['us_per_control_step']:.1f} us per 1 ms control step; {TARGET_RTF_N4:g}x "
-                          f"needs <= {1e3 / TARGET_RTF_N4:.1f} us"})
+            out.append(_rtf_target(f"N=4, {r4['duration_s']:g} s scenario, recording on ({defaults}, "
+                                   f"sample_every={CLI_SAMPLE_EVERY})", r4, TARGET_RTF_N4))
         for suffix, what in ((" rec", f"recording on, sample_every={CLI_SAMPLE_EVERY}"),
                              ("", "no recording")):
             r32 = closed.get(f"N=32 {DEFAULT_MODE} {DEFAULT_BACKEND}{suffix} {PAPER_LENGTH}")
             if r32:
-                out.append({
-                    "target": f"N=32, {r32['duration_s']:g} s scenario, {what} ({defaults}): >= "
-                              f"{TARGET_RTF_N32:g}x real time",
-                    "measured": r32["real_time_factor"], "limit": TARGET_RTF_N32,
-                    "pass": r32["real_time_factor"] >= TARGET_RTF_N32,
-                    "detail": f"{r32['us_per_control_step']:.1f} us per 1 ms control step; "
-                              f"{TARGET_RTF_N32:g}x needs <= {1e3 / TARGET_RTF_N32:.1f} us"})
+                out.append(_rtf_target(f"N=32, {r32['duration_s']:g} s scenario, {what} ({defaults})", r32,
+                                       TARGET_RTF_N32))
     if batch:
         B, nt = batch["n_sim"], max(batch["threads"])
         row = batch["rows"][f"B={B} {nt} thr: closed loop, record_every={CLI_SAMPLE_EVERY}"]
