@@ -333,3 +333,14 @@ def test_runs_in_threads_at_once_equal_runs_one_after_the_other():
         assert b.controller_backend == "native" and b.completed
         np.testing.assert_array_equal(a.cm, b.cm)
         np.testing.assert_array_equal(a.torques, b.torques)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "implicit", "implicitfast"])
+def test_every_integrator_takes_the_controller_inside_its_step(integrator):
+    """One forward pass per step (Euler, implicit) or four (RK4): the first is the one at t_k."""
+    initial = SnakeState.straight(4, cm=(3.0, 2.0))
+    runs = [simulate(SnakeParams(), CONTROLLERS["slope-pd"](), 1.0, initial, integrator=integrator,
+                     controller_backend=be, sample_every=10) for be in ("native", "python")]
+    assert runs[0].controller_backend == "native" and runs[0].completed and runs[1].completed
+    assert np.abs(runs[0].cm - runs[1].cm).max() < 1e-9
+    assert np.abs(runs[0].torques - runs[1].torques).max() < 1e-9 * np.abs(runs[1].torques).max()
