@@ -5,8 +5,8 @@ processes (default: one per CPU), and returns the trajectories in the order give
 ordinary single run, so it uses the C controller when the scenario's parts have a C form (as
 ``python -m snake_mj.run`` does) and equals ``scenario.simulate(...)`` in this process bit for bit
 (``tests/test_sweep.py``). On the 2-core development machine two such processes advance the paper's
-scenario faster than ``snake_mj.batch`` does on the same cores (``docs/performance.md``, section c); the
-batch remains the route for controllers written against its vectorised numpy code.
+scenario faster than ``snake_mj.batch`` does on the same cores (``docs/performance.md``, section c), and
+unlike the batch a sweep takes every scenario (curved paths, the paper's heading law, Coulomb friction).
 
     import numpy as np
     from snake_mj.scenario import Scenario
