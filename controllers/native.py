@@ -56,9 +56,6 @@ _HEADING = {"constant": 0, "pd": 1}
 _GUIDANCE = {"none": 0, "los": 1}
 _GAMMA = {"lookahead": 0, "rate": 1}
 _PATH = {"line": 1, "circle": 2}
-# the fields of the record that are one number
-_SCALARS = ("phi0", "theta_d", "heading_error", "cross_track", "gamma", "phi0_demanded", "heading",
-            "heading_rate")
 
 #: return codes of snake_control (see _csnake.h)
 CODES = {0: "ok", 1: "the state became non-finite", 2: "MuJoCo warned",
@@ -209,7 +206,7 @@ class NativeController:
         self._fn = lib.snake_control
         self._scalars, c = {}, 0
         for name, width in fields:  # named views of the record
-            if name in _SCALARS:
+            if name in native.CONTROL_RECORD_SCALARS:
                 self._scalars[name] = c
             else:
                 setattr(self, name, self.record[c:c + width])

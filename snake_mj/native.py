@@ -53,8 +53,8 @@ import mujoco
 from snake_mj import friction as _friction
 from snake_mj.model import FRICTION_NUMERIC, FRICTION_NUMERIC_FORMAT, link_name
 
-__all__ = ["NativeUnavailable", "available", "control_record_fields", "why_unavailable", "library_path",
-           "check_model", "native_friction", "is_active", "writer"]
+__all__ = ["CONTROL_RECORD_SCALARS", "NativeUnavailable", "available", "control_record_fields",
+           "why_unavailable", "library_path", "check_model", "native_friction", "is_active", "writer"]
 
 _STEM = "_csnake"
 _HERE = Path(__file__).resolve().parent
@@ -129,6 +129,11 @@ def _load_library(path: Path, runtime_version: int | None = None) -> ctypes.CDLL
                                     f"are now (stale build); re{_BUILD_HINT}")
     _bind_controller(lib, path)
     return lib
+
+
+#: the fields of that record that are one number (whatever N; the arrays are one wide when N = 2)
+CONTROL_RECORD_SCALARS = ("phi0", "theta_d", "heading_error", "cross_track", "gamma", "phi0_demanded",
+                          "heading", "heading_rate")
 
 
 def control_record_fields(n_links: int) -> tuple[tuple[str, int], ...]:

@@ -145,12 +145,10 @@ class Trajectory:
         return link_positions(self.cm, self.link_angles, half_length)
 
 
-#: the per-sample array fields of Trajectory, and those of them that are scalars per sample
+#: the per-sample array fields of Trajectory
 _TRAJECTORY_FIELDS = ("t", "cm", "heading", "joint_angles", "link_angles", "cm_velocity", "heading_rate",
                       "joint_rates", "torques", "q_ref", "phi0", "theta_d", "heading_error", "cross_track",
                       "sum_beta", "phi0_demanded")
-_SCALAR_FIELDS = ("t", "heading", "heading_rate", "phi0", "theta_d", "heading_error", "cross_track",
-                  "sum_beta", "phi0_demanded")
 
 
 def resolve_friction(friction: str) -> str:
@@ -206,7 +204,8 @@ class _Buffers:
         c = 1
         for name, w in fields:
             if name in _TRAJECTORY_FIELDS:
-                self.a[name] = self.table[:, c] if name in _SCALAR_FIELDS else self.table[:, c:c + w]
+                one = name in native.CONTROL_RECORD_SCALARS
+                self.a[name] = self.table[:, c] if one else self.table[:, c:c + w]
             c += w
 
     def trimmed(self) -> dict:
