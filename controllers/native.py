@@ -45,7 +45,7 @@ from controllers.heading import SaturatedHeadingPD, ZeroOffset
 from controllers.path_following import ControlInfo, GaitController, PathFollowingController
 from snake_mj.state import head_offset_coefficients
 
-__all__ = ["CODE", "CODES", "NativeController", "TICK", "compile_controller", "native_support"]
+__all__ = ["CODE", "CODES", "NativeController", "NoCForm", "TICK", "compile_controller", "native_support"]
 
 # configuration layout, format 1 (the K_* enum of _ccontrol.c)
 _FORMAT = 1
@@ -146,12 +146,16 @@ def native_support(controller, plant=None) -> str:
     return ""
 
 
+class NoCForm(ValueError):
+    """The controller has no C form that can run here; the message says why (``native_support``)."""
+
+
 def compile_controller(controller, plant) -> NativeController:
-    """The C form of ``controller`` acting on ``plant`` (a ``snake_mj.Plant``); ValueError with the reason
-    when there is none (see ``native_support``)."""
+    """The C form of ``controller`` acting on ``plant`` (a ``snake_mj.Plant``); ``NoCForm`` (a ValueError)
+    with the reason when there is none (see ``native_support``)."""
     why = native_support(controller, plant)
     if why:
-        raise ValueError(why)
+        raise NoCForm(why)
     return NativeController(_config(controller), plant)
 
 

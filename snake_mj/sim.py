@@ -172,12 +172,12 @@ def _native_form(backend: str, controller, plant: Plant):
         return None
     from controllers import native as native_controllers  # controllers import snake_mj
 
-    why = native_controllers.native_support(controller, plant)
-    if not why:
+    try:
         return native_controllers.compile_controller(controller, plant)
-    if backend == "native":
-        raise ParameterError("controller_backend", backend, f"'python' or 'auto' ({why})")
-    return None
+    except native_controllers.NoCForm as why:
+        if backend == "native":
+            raise ParameterError("controller_backend", backend, f"'python' or 'auto' ({why})") from None
+        return None
 
 
 def check_period(duration: float, period: float, name: str = "duration", of: str = "timestep") -> int:
