@@ -19,20 +19,20 @@ The C form of a controller (its parts' C kernels, inside ``mj_step``) is built o
 ``snake_mj.ccontrol``.
 """
 
-from controllers.averaged import AveragedModel, averaged_model
-from controllers.cascaded import CascadedHeading
-from controllers.gait import Gait, JointGains, Serpenoid, joint_law
-from controllers.guidance import ConstantRate, Guidance, GuidanceContext, GuidanceOut, Lookahead, PointLOS
-from controllers.heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSingular, Offset,
+from .averaged import AveragedModel, averaged_model
+from .cascaded import CascadedHeading
+from .gait import Gait, JointGains, Serpenoid, joint_law
+from .guidance import ConstantRate, Guidance, GuidanceContext, GuidanceOut, Lookahead, PointLOS
+from .heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSingular, Offset,
                                  PaperHeadingLaw, ReferenceFilter, SaturatedHeadingPD, ZeroOffset,
                                  make_heading_law, wrap_angle)
-from controllers.parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
+from .parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
                                register, registered)
-from controllers.los import IntegralLOS, PathTangentialLOS
-from controllers.path_following import ControlInfo, GaitController, PathFollowingController, Setup
-from controllers.paths import Circle, Path, Sine, Slope, Straight, make_path
-from controllers.pfl import PFLTerms, pfl_terms
-from controllers.waypoints import Waypoints
+from .los import IntegralLOS, PathTangentialLOS
+from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
+from .paths import Circle, Path, Sine, Slope, Straight, make_path
+from .pfl import PFLTerms, pfl_terms
+from .waypoints import Waypoints
 
 __all__ = ["AveragedModel", "CascadedHeading", "IntegralLOS", "PathTangentialLOS", "averaged_model",
            "KINDS", "Circle", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",

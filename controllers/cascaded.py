@@ -60,9 +60,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from controllers.averaged import averaged_model
-from controllers.heading import HeadingLaw, Offset, wrap_angle
-from controllers.parts import param, register
+from .averaged import averaged_model
+from .heading import HeadingLaw, Offset, wrap_angle
+from .parts import param, register
 from snake_mj.params import ParameterError
 
 __all__ = ["CascadedHeading", "reference_filter_matrices"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.parts import Part, param, register
+from .parts import Part, param, register
 from snake_mj.params import check_positive
 
 __all__ = ["Gait", "Serpenoid", "JointGains", "joint_law"]

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.parts import Part, param, register
+from .parts import Part, param, register
 
 __all__ = ["ConstantRate", "Guidance", "GuidanceContext", "GuidanceOut", "Lookahead", "PointLOS"]
 

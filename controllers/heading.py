@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from controllers.parts import Part, make_part, param, register, registry_view
+from .parts import Part, make_part, param, register, registry_view
 from snake_mj.faults import ControllerFault
 from snake_mj.params import check_nonnegative, check_positive
 

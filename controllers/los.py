@@ -51,8 +51,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controllers.guidance import Guidance, GuidanceContext, GuidanceOut
-from controllers.parts import param, register
+from .guidance import Guidance, GuidanceContext, GuidanceOut
+from .parts import param, register
 
 __all__ = ["IntegralLOS", "PathTangentialLOS", "tangent_feedforward"]
 

@@ -34,7 +34,7 @@ A part is a frozen dataclass that subclasses the kind's base class (``controller
 then know it by name, with its parameters, without any other change::
 
     from dataclasses import dataclass
-    from controllers import HeadingLaw, Offset, param, register
+    from . import HeadingLaw, Offset, param, register
 
     @register
     @dataclass(frozen=True)
@@ -331,7 +331,7 @@ def _load_entry_points() -> None:
 
 def _ensure_stock() -> None:
     # the stock parts register themselves when their modules are imported
-    from controllers import cascaded, gait, guidance, heading, los, paths, waypoints  # noqa: F401
+    from . import cascaded, gait, guidance, heading, los, paths, waypoints  # noqa: F401
 
 
 def registry_view(kind: str) -> MappingProxyType:

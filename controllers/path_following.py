@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.gait import JointGains, Serpenoid, joint_law
-from controllers.guidance import Guidance, GuidanceContext, GuidanceOut, Lookahead
-from controllers.heading import ConstantOffset, HeadingContext, HeadingLaw, Offset, SaturatedHeadingPD, \
+from .gait import JointGains, Serpenoid, joint_law
+from .guidance import Guidance, GuidanceContext, GuidanceOut, Lookahead
+from .heading import ConstantOffset, HeadingContext, HeadingLaw, Offset, SaturatedHeadingPD, \
     wrap_angle
-from controllers.pfl import pfl_terms
+from .pfl import pfl_terms
 
 __all__ = ["MODEL_FIELDS", "ControlInfo", "GaitController", "PathFollowingController", "Setup", "model_differs"]
 

@@ -43,7 +43,7 @@ from types import MappingProxyType
 import numpy as np
 from scipy.special import ellipeinc
 
-from controllers.parts import Part, make_part, param, register, registry_view
+from .parts import Part, make_part, param, register, registry_view
 from snake_mj.params import ParameterError, check_finite, check_int
 
 __all__ = ["Path", "Slope", "Straight", "Circle", "Sine", "PATHS", "make_path"]

@@ -31,8 +31,8 @@ from functools import cached_property
 
 import numpy as np
 
-from controllers.parts import param, register
-from controllers.paths import Path, _gamma_array, _optional_finite, _point2, _wrap_pi
+from .parts import param, register
+from .paths import Path, _gamma_array, _optional_finite, _point2, _wrap_pi
 from snake_mj.params import ParameterError, check_finite
 
 __all__ = ["LINE", "ARC", "Waypoints"]

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers import (Guidance, GuidanceOut, HeadingLaw, JointGains, Offset, PathFollowingController,
+from snake_mj.controllers import (Guidance, GuidanceOut, HeadingLaw, JointGains, Offset, PathFollowingController,
                          Serpenoid, joint_law, param, pfl_terms, register, wrap_angle)
-from controllers.paths import Slope
+from snake_mj.controllers.paths import Slope
 from snake_mj import SnakeParams, SnakeState, simulate
 
 

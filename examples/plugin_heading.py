@@ -9,7 +9,7 @@ so the stack runs in C and calls it back once per control period ("mixed control
 
 from dataclasses import dataclass
 
-from controllers import HeadingLaw, Offset, param, register
+from snake_mj.controllers import HeadingLaw, Offset, param, register
 
 
 @register

@@ -80,7 +80,7 @@ from typing import Callable
 
 import numpy as np
 
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj.model import build_model
 from snake_mj.params import ParameterError, SnakeParams, check_positive
 from snake_mj.plant import Plant

@@ -37,10 +37,10 @@ import threading
 
 import numpy as np
 
-from controllers.guidance import GuidanceContext
-from controllers.heading import HeadingContext
-from controllers.path_following import ControlInfo, GaitController, PathFollowingController, model_differs
-from controllers.pfl import PFLTerms
+from snake_mj.controllers.guidance import GuidanceContext
+from snake_mj.controllers.heading import HeadingContext
+from snake_mj.controllers.path_following import ControlInfo, GaitController, PathFollowingController, model_differs
+from snake_mj.controllers.pfl import PFLTerms
 from snake_mj import native, signals
 from snake_mj.state import head_offset_coefficients
 

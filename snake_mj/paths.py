@@ -3,7 +3,7 @@
 Kept so that ``from snake_mj.paths import Slope`` goes on working; see ``controllers.paths``.
 """
 
-from controllers.paths import PATHS, Circle, Path, Sine, Slope, Straight, make_path  # noqa: F401
-from controllers.waypoints import Waypoints  # noqa: F401
+from snake_mj.controllers.paths import PATHS, Circle, Path, Sine, Slope, Straight, make_path  # noqa: F401
+from snake_mj.controllers.waypoints import Waypoints  # noqa: F401
 
 __all__ = ["Path", "Slope", "Straight", "Circle", "Sine", "Waypoints", "PATHS", "make_path"]

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from snake_mj.metrics import run_metrics
-from controllers.parts import load_plugins, parameters, registered
+from snake_mj.controllers.parts import load_plugins, parameters, registered
 from snake_mj import limits
 from snake_mj.metrics import run_metrics
 from snake_mj.params import ParameterError

@@ -44,12 +44,12 @@ from typing import Any
 
 import numpy as np
 
-from controllers.gait import Gait, JointGains, Serpenoid
-from controllers.guidance import Guidance, Lookahead
-from controllers.heading import HeadingLaw, SaturatedHeadingPD
-from controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
-from controllers.path_following import PathFollowingController
-from controllers.paths import Path, Slope
+from snake_mj.controllers.gait import Gait, JointGains, Serpenoid
+from snake_mj.controllers.guidance import Guidance, Lookahead
+from snake_mj.controllers.heading import HeadingLaw, SaturatedHeadingPD
+from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
+from snake_mj.controllers.path_following import PathFollowingController
+from snake_mj.controllers.paths import Path, Slope
 from snake_mj import limits
 from snake_mj.params import ParameterError, SnakeParams, check_finite, check_positive
 from snake_mj.sim import FRICTION_MODES, check_period

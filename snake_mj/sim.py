@@ -566,7 +566,7 @@ _INFO_SIGNALS = ("q_ref", "phi0", "theta_d", "heading_error", "cross_track", "ga
 
 
 def _takes_robot(controller) -> bool:
-    from controllers.path_following import PathFollowingController
+    from snake_mj.controllers.path_following import PathFollowingController
 
     return isinstance(controller, PathFollowingController)
 

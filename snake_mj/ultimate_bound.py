@@ -52,9 +52,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from controllers.gait import joint_law
-from controllers.heading import ReferenceFilter, wrap_angle
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.gait import joint_law
+from snake_mj.controllers.heading import ReferenceFilter, wrap_angle
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj.model import build_model
 from snake_mj.params import ParameterError, SnakeParams, check_nonnegative, check_positive
 from snake_mj.plant import Plant

@@ -48,10 +48,10 @@ def _lib(path: str | None):
 
 
 def _controller(rng):
-    from controllers import (ConstantRate, GaitController, JointGains, Lookahead, PathFollowingController,
+    from snake_mj.controllers import (ConstantRate, GaitController, JointGains, Lookahead, PathFollowingController,
                              SaturatedHeadingPD, Serpenoid, ZeroOffset)
-    from controllers.heading import ConstantOffset
-    from controllers.paths import Circle, Sine, Slope, Straight
+    from snake_mj.controllers.heading import ConstantOffset
+    from snake_mj.controllers.paths import Circle, Sine, Slope, Straight
 
     paths = [lambda: Slope(kappa_1=rng.uniform(-3, 3), kappa_2=rng.uniform(-3, 3)),
              lambda: Straight(origin=tuple(rng.normal(size=2)), direction=(1.0, rng.uniform(-2, 2))),

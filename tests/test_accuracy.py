@@ -10,7 +10,7 @@ the tests hold the simulation to ~50 times that, far inside the requirement.
 import numpy as np
 import pytest
 
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj import Plant, SnakeParams, SnakeState, build_model, native, simulate
 from snake_mj.reference import ReferenceModel, simulate_reference
 from tests.conftest import random_state

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from controllers import HeadingLaw, Offset, param
+from snake_mj.controllers import HeadingLaw, Offset, param
 from snake_mj import ParameterError, SnakeState, native, simulate
 from snake_mj.scenario import Scenario
 

@@ -14,12 +14,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers import (CascadedHeading, ConstantRate, GaitController, Guidance, GuidanceOut, HeadingLaw,
+from snake_mj.controllers import (CascadedHeading, ConstantRate, GaitController, Guidance, GuidanceOut, HeadingLaw,
                          IntegralLOS, JointGains, Lookahead, Offset, PaperHeadingLaw, PathFollowingController,
                          PathTangentialLOS, SaturatedHeadingPD, Serpenoid, ZeroOffset, param)
-from controllers.gait import Gait
-from controllers.paths import Circle, Sine, Slope, Straight
-from controllers.waypoints import Waypoints
+from snake_mj.controllers.gait import Gait
+from snake_mj.controllers.paths import Circle, Sine, Slope, Straight
+from snake_mj.controllers.waypoints import Waypoints
 from snake_mj import ControllerFault, ParameterError, Plant, SnakeParams, SnakeState, build_model, native, \
     signals, simulate
 from snake_mj.scenario import Scenario

@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers import GaitController, PathFollowingController
-from controllers.paths import Straight
+from snake_mj.controllers import GaitController, PathFollowingController
+from snake_mj.controllers.paths import Straight
 from snake_mj import ParameterError, Plant, SnakeParams, SnakeState, build_model, native, simulate
 from snake_mj.metrics import run_metrics
 from snake_mj.run import main

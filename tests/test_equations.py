@@ -27,7 +27,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers import GaitController, ReferenceFilter, SaturatedHeadingPD, Serpenoid
+from snake_mj.controllers import GaitController, ReferenceFilter, SaturatedHeadingPD, Serpenoid
 from snake_mj import ParameterError, native
 from snake_mj.reference import ReferenceModel
 from snake_mj.scenario import Scenario

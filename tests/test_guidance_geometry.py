@@ -17,8 +17,8 @@ import pytest
 from scipy.optimize import brentq
 
 from snake_mj.scenario import Scenario
-from controllers import ConstantRate, Lookahead
-from controllers.paths import Circle, Sine
+from snake_mj.controllers import ConstantRate, Lookahead
+from snake_mj.controllers.paths import Circle, Sine
 from tests.backends import Case, case_params, in_python, run
 
 MIXED = ("mixed", "python", "batch")

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.signal import StateSpace, lsim
 
-from controllers import (CascadedHeading, GaitController, GuidanceContext, IntegralLOS, PathTangentialLOS,
+from snake_mj.controllers import (CascadedHeading, GaitController, GuidanceContext, IntegralLOS, PathTangentialLOS,
                          Serpenoid, averaged_model)
-from controllers.cascaded import reference_filter_matrices
-from controllers.paths import Circle, Straight
+from snake_mj.controllers.cascaded import reference_filter_matrices
+from snake_mj.controllers.paths import Circle, Straight
 from snake_mj import SnakeParams, SnakeState, native, simulate
 from snake_mj.metrics import run_metrics
 from snake_mj.scenario import Scenario

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj import Plant, SnakeParams, SnakeState, build_model
 from snake_mj.friction import stage_friction
 from tests.conftest import random_state

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from controllers import GaitController, Serpenoid
+from snake_mj.controllers import GaitController, Serpenoid
 from snake_mj import Plant, SnakeParams, SnakeState, build_model, simulate
 from snake_mj.state import link_angles
 

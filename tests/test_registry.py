@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from controllers import (HeadingLaw, Offset, PaperHeadingLaw, SaturatedHeadingPD, make_part, param, parameters,
+from snake_mj.controllers import (HeadingLaw, Offset, PaperHeadingLaw, SaturatedHeadingPD, make_part, param, parameters,
                          register, registered)
 from snake_mj import ParameterError, signals
 from snake_mj.run import main
@@ -234,14 +234,14 @@ def test_an_installed_distribution_registers_parts_by_entry_point(tmp_path):
     registry is asked for names (here a fake one on the path, in a fresh interpreter)."""
     (tmp_path / "fake_snake_part.py").write_text(
         "from dataclasses import dataclass\n"
-        "from controllers import HeadingLaw, Offset, register\n"
+        "from snake_mj.controllers import HeadingLaw, Offset, register\n"
         "@register\n@dataclass(frozen=True)\nclass Still(HeadingLaw):\n    name = 'still_ep'\n"
         "    def __call__(self, ctx, mem=None):\n        return Offset(0.0)\n")
     info = tmp_path / "fake_snake_part-1.0.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fake-snake-part\nVersion: 1.0\n")
     (info / "entry_points.txt").write_text("[snake_mj.parts]\nstill = fake_snake_part\n")
-    code = "from controllers import registered; print('still_ep' in registered('heading'))"
+    code = "from snake_mj.controllers import registered; print('still_ep' in registered('heading'))"
     env = {"PYTHONPATH": f"{tmp_path}:{ROOT}", "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "True", out.stderr

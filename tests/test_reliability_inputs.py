@@ -8,7 +8,7 @@ from snake_mj import limits
 from snake_mj.params import ParameterError, SnakeParams, check_int
 from snake_mj.scenario import Layer, Scenario
 from snake_mj.sim import Simulation
-from controllers.path_following import GaitController
+from snake_mj.controllers.path_following import GaitController
 
 
 # -- SnakeParams and Scenario: numpy numbers are converted, text and bools refused ----------------------

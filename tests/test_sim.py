@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers import GaitController, JointGains, Serpenoid
+from snake_mj.controllers import GaitController, JointGains, Serpenoid
 from snake_mj import ControllerFault, ParameterError, SnakeParams, SnakeState, simulate
 
 
@@ -88,7 +88,7 @@ def test_divergence_stops_the_run():
 def test_controller_can_ask_for_dynamics():
     """state.dynamics() describes the state the controller is called with: its PFL terms (eqs. 21-22)
     equal those of the independent reference model at that state, at every call."""
-    from controllers.pfl import pfl_terms
+    from snake_mj.controllers.pfl import pfl_terms
     from snake_mj.reference import ReferenceModel
 
     p = SnakeParams()

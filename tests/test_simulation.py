@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers import ConstantOffset, GaitController, PathFollowingController, SaturatedHeadingPD, Serpenoid
-from controllers.paths import Sine, Slope
+from snake_mj.controllers import ConstantOffset, GaitController, PathFollowingController, SaturatedHeadingPD, Serpenoid
+from snake_mj.controllers.paths import Sine, Slope
 from snake_mj import ParameterError, Simulation, SnakeParams, SnakeState, native, simulate
 
 BACKENDS = ["python"] + (["auto"] if native.available() else [])
@@ -73,14 +73,14 @@ def test_set_part_gives_the_same_run_in_c_and_in_python():
         sim.advance(0.5)
         sim.set_part("heading", SaturatedHeadingPD(k_p=1.5, phi0_max=0.4))
         sim.advance(0.5)
-        sim.set_part("guidance", __import__("controllers").Lookahead(distance=1.0))
+        sim.set_part("guidance", __import__("snake_mj.controllers", fromlist=["x"]).Lookahead(distance=1.0))
         sim.advance(0.5)
         runs[backend] = sim.finish()
     assert np.abs(runs["auto"].table - runs["python"].table).max() < 1e-9
 
 
 def test_a_stopped_run_cannot_advance():
-    from controllers import PaperHeadingLaw
+    from snake_mj.controllers import PaperHeadingLaw
 
     sim = Simulation(SnakeParams(), PathFollowingController(Slope(), PaperHeadingLaw()), initial=START)
     part = sim.advance(0.01)

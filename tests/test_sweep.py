@@ -75,7 +75,7 @@ def test_bad_input_is_refused_before_anything_runs(kwargs, exc):
 def test_errors_survive_the_trip_back_from_a_worker():
     import pickle
 
-    from controllers.heading import HeadingLawSingular
+    from snake_mj.controllers.heading import HeadingLawSingular
     from snake_mj import ControllerFault
 
     for exc in (ParameterError("n_links", 1, "an integer >= 2"), ControllerFault("m", t=1.0),

@@ -13,7 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from controllers import PaperHeadingLaw, PathFollowingController, SaturatedHeadingPD
+from snake_mj.controllers import PaperHeadingLaw, PathFollowingController, SaturatedHeadingPD
 from snake_mj import SnakeParams, SnakeState, simulate
 from snake_mj.params import ParameterError
 from snake_mj.paths import Slope

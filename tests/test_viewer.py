@@ -113,7 +113,7 @@ def test_a_diverged_run(tmp_path):
 
 def test_a_joint_law_run_with_undefined_signals(tmp_path):
     """The reproduction's ``gait`` run: θ_d, θ̃, e are NaN throughout (GaitController)."""
-    from controllers.path_following import GaitController
+    from snake_mj.controllers.path_following import GaitController
     from snake_mj.sim import simulate
 
     sc = Scenario(duration=5.0)

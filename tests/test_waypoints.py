@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.waypoints import ARC, LINE, Waypoints
+from snake_mj.controllers.waypoints import ARC, LINE, Waypoints
 from snake_mj import ParameterError, native
 from snake_mj.scenario import Scenario
 

@@ -19,7 +19,7 @@ show the cost of the approach and of the steady part. The Python forms are check
 
 from __future__ import annotations
 
-from controllers.paths import PATHS
+from snake_mj.controllers.paths import PATHS
 from snake_mj.metrics import run_metrics
 from snake_mj.scenario import Scenario
 

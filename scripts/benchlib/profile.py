@@ -21,7 +21,7 @@ from pathlib import Path
 
 import mujoco
 
-from controllers.paths import PATHS
+from snake_mj.controllers.paths import PATHS
 from snake_mj import SnakeParams, native
 from snake_mj.plant import Plant
 from snake_mj.scenario import Scenario
@@ -77,7 +77,7 @@ def cprofile(scenario: Scenario, backend: str, top: int) -> dict:
 
 def isolated(number: int) -> dict:
     """us per call of single calls at a moving state of models/snake4.xml."""
-    from controllers.pfl import pfl_terms
+    from snake_mj.controllers.pfl import pfl_terms
     from snake_mj.ccontrol import TICK, compile_controller
 
     params = SnakeParams()

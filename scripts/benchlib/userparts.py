@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from controllers import HeadingLaw, Offset, param
+from snake_mj.controllers import HeadingLaw, Offset, param
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ import os
 import time
 from pathlib import Path
 
-from controllers.averaged import averaged_model
+from snake_mj.controllers.averaged import averaged_model
 from snake_mj.benchmark import figures, report, runner, suite, targets
 from snake_mj.scenario import Scenario
 
@@ -97,7 +97,7 @@ def run_benchmark(out, quick: bool = False, workers: int | None = None, rrd: boo
 def _gait_mean_model(base: Scenario) -> dict:
     """For N = 4 and 10: the amplitude of the mean of the joints' serpenoid angles relative to the gait's,
     and the averaged model's speed with and without the gait's mean (``cascaded_gait_mean``)."""
-    from controllers.cascaded import MeanFree
+    from snake_mj.controllers.cascaded import MeanFree
 
     out = {}
     for n in (4, 10):

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj.params import ParameterError
 from snake_mj.reproduce.runs import LABELS, SAMPLE_EVERY
 from snake_mj.reproduce.verdicts import verdicts

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.heading import PaperHeadingLaw
-from controllers.path_following import GaitController, HeadingContext
-from controllers.pfl import pfl_terms
+from snake_mj.controllers.heading import PaperHeadingLaw
+from snake_mj.controllers.path_following import GaitController, HeadingContext
+from snake_mj.controllers.pfl import pfl_terms
 from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Scenario
 

@@ -47,7 +47,7 @@ def code_version() -> str:
     native library loads (its friction and controller agree with Python's to 1e-12, not bit for bit)."""
     import mujoco
 
-    import controllers
+    import snake_mj.controllers as controllers
     import snake_mj
     from snake_mj import native
 
