@@ -287,11 +287,7 @@ class CController:
         self._check(model)
 
     def _check(self, model) -> None:
-        status = self._lib.snake_control_check(ctypes.c_void_p(model._address), self.config.ctypes.data,
-                                               self.config.size)
-        if status != 0:
-            entry = _HEADER[status - 1] if status <= len(_HEADER) else f"entry {status - 1}"
-            raise ValueError(f"the native controller refuses its configuration at {entry!r}")
+        self._check_config(self.config)
 
     def set_control_period(self, control_period: float) -> None:
         """Write the control period, and the parameters of the kernels that derive numbers from it
@@ -328,17 +324,21 @@ class CController:
         # the gait's S, S', S'' go where the heading law reads them (consecutive in HEADING_IN)
         s_at = hin_at + signals.HEADING_IN.offsets(n)["S"][0]
         gait_out = work[s_at:s_at + 3 * nj]
-        self._hook_views = (hin, hout, gin, gout)
+        self._hook_views = (hin, hout, gin, gout, gait_out, work)
+        self._part_memory = {kind: None for kind in KINDS}
+        self._make_hooks()
+
+    def _make_hooks(self) -> None:
+        """(Re)build the callback of each part in Python, over the controller's current parts."""
         for kind in KINDS:
             if self.plan[kind] != "python":
                 continue
             part = self.controller.parts[kind]
             maker = {"heading": self._heading_hook, "guidance": self._guidance_hook,
                      "gait": self._gait_hook, "path": self._path_hook}[kind]
-            fn = maker(part, hin, hout, gin, gout, gait_out, work)
+            fn = maker(part, *self._hook_views)
             self._hooks[kind] = fn
             setattr(self._handle, f"{kind}_hook", fn)
-        self._part_memory = {kind: None for kind in KINDS}
 
     def _fail(self, exc: BaseException) -> int:
         if self.hook_error is None:
@@ -470,6 +470,84 @@ class CController:
             if self.plan[kind] == "python":
                 self._part_memory[kind] = old._part_memory.get(kind) if kind != fresh else \
                     self.controller.parts[kind].init(self.setup)
+
+    def replace_part(self, kind: str, fresh: bool) -> bool:
+        """Take over the controller's new part of ``kind`` in place, if it runs as the same kernel (or is
+        called back in Python as before) and every kernel keeps the number of its parameters and of its
+        memory: the parameters of every kernel are rewritten in the configuration (a part's numbers may
+        depend on the others, through ``setup``), nothing is rebuilt. ``fresh``: the part's memory starts
+        from its initial state (a part of another class), else it is kept. Returns False, changing
+        nothing, when the C form must be rebuilt instead (``compile_controller`` and ``adopt_memory``);
+        ValueError, changing nothing, when the configuration refuses the new numbers."""
+        part = self.controller.parts[kind]
+        if part is None or (kernel_of(part) or "python") != self.plan[kind]:
+            return False
+        period = float(self.config[_HEADER.index("control_period")])
+        setup = self.controller.setup(period, self.n_links, self._plant.params)
+        config = self.config.copy()
+        for k in KINDS:
+            if self._kernel_ids[k] < 0:
+                continue
+            at, count = (int(config[_HEADER.index(f"{k}_{x}")]) for x in ("at", "n"))
+            numbers = c_params(self.controller.parts[k], setup)
+            if len(numbers) != count:
+                return False
+            config[at:at + count] = numbers
+            if k in ("guidance", "heading"):
+                arr = np.asarray(numbers, float)
+                need = self._lib.snake_kernel_memory(1 if k == "guidance" else 2, self._kernel_ids[k],
+                                                     arr.ctypes.data, arr.size)
+                if max(need, 0) != self._memory_size(k):
+                    return False
+        self._check_config(config)
+        fresh_memory = part.init(setup) if fresh and kind in ("guidance", "heading") and \
+            self.plan[kind] == "python" else None
+        self.config[:] = config   # in place: the handle points at this buffer
+        self.setup = setup
+        if fresh and kind in ("guidance", "heading"):
+            if self.plan[kind] == "python":
+                self._part_memory[kind] = fresh_memory
+            else:
+                initial = np.zeros_like(self.memory)
+                self._lib.snake_control_reset(self.config.ctypes.data, initial.ctypes.data)
+                at, size = int(self.config[_HEADER.index(f"{kind}_mem")]), self._memory_size(kind)
+                self.memory[at:at + size] = initial[at:at + size]
+        if "python" in self.plan.values():
+            self._make_hooks()    # the callbacks read the parts (and the gait) they were made with
+        return True
+
+    def _check_config(self, config: np.ndarray) -> None:
+        status = self._lib.snake_control_check(ctypes.c_void_p(self._plant.model._address), config.ctypes.data,
+                                               config.size)
+        if status != 0:
+            entry = _HEADER[status - 1] if status <= len(_HEADER) else f"entry {status - 1}"
+            raise ValueError(f"the native controller refuses its configuration at {entry!r}")
+
+    def memory_state(self) -> dict:
+        """A copy of everything this C form carries from one control instant to the next: the C memory
+        (closest-point hint, the kernels' memories), the last record, and the memories of the parts
+        called back in Python (deep copies)."""
+        import copy
+
+        return {"memory": self.memory.copy(), "record": self.record.copy(),
+                "part_memory": copy.deepcopy(self._part_memory)}
+
+    def set_memory_state(self, state: dict) -> None:
+        """Continue from ``memory_state()`` (of a C form of the same configuration)."""
+        import copy
+
+        if state["memory"].shape != self.memory.shape:
+            raise ValueError(f"memory of {state['memory'].size} numbers for a C form with {self.memory.size}")
+        self.memory[:] = state["memory"]
+        self.record[:] = state["record"]
+        self._part_memory.update(copy.deepcopy(state["part_memory"]))
+        self.hook_error = None
+
+    def heading_inputs(self) -> dict:
+        """The inputs the heading law received at the last evaluation (``snake_mj.signals.HEADING_IN``
+        names; numbers as floats, arrays as copies), read from the work buffer the C stack fills."""
+        hin, w = self._hook_views[0], self._work
+        return {k: (float(w[v]) if isinstance(v, int) else v.copy()) for k, v in hin.items()}
 
     def _memory_size(self, kind: str) -> int:
         order = [int(self.config[_HEADER.index(f"{k}_mem")]) for k in ("guidance", "heading")]

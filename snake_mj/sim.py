@@ -55,7 +55,9 @@ exception from the controller (a bug in it) propagates, after the loop has clean
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -65,6 +67,7 @@ import numpy as np
 from snake_mj import limits, native
 from snake_mj.faults import ControllerFault
 from snake_mj.friction import stage_friction
+from snake_mj.instant import Instant, Snapshot
 from snake_mj.model import INTEGRATORS, USERDATA, build_model, friction_numeric, FRICTION_NUMERIC
 from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Dynamics, Plant
@@ -72,8 +75,8 @@ from snake_mj.signals import SIGNALS
 from snake_mj.state import SnakeState, params_match_state
 from snake_mj.trajectory import SampleTable, Trajectory
 
-__all__ = ["CONTROLLER_BACKENDS", "FRICTION_MODES", "Observation", "Simulation", "Trajectory",
-           "check_period", "resolve_friction", "simulate"]
+__all__ = ["CONTROLLER_BACKENDS", "FRICTION_MODES", "Instant", "Observation", "Simulation", "Snapshot",
+           "Trajectory", "check_part", "check_period", "resolve_friction", "simulate", "start_instant"]
 
 FRICTION_MODES = ("auto", "native", "stage", "held", "actuators")
 CONTROLLER_BACKENDS = ("auto", "native", "python")
@@ -250,7 +253,20 @@ class Simulation:
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # let divergence show
         self._backend_name = controller_backend
         self._fast = _c_form(controller_backend, controller, self.plant, self.friction)
+        self._lock = threading.Lock()
         self.reset(initial)
+
+    @contextlib.contextmanager
+    def _exclusive(self, what: str):
+        """One call at a time: a second thread that calls in while another call runs gets a RuntimeError at
+        once, and the running call continues untouched."""
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError(f"Simulation.{what}: this Simulation is in use by another call (another "
+                               "thread); a Simulation is not thread-safe: use one per thread")
+        try:
+            yield
+        finally:
+            self._lock.release()
 
     # -- state ---------------------------------------------------------------------------------------
     @property
@@ -286,59 +302,100 @@ class Simulation:
                           message=self._message, details=dict(self._details), wall_time=self._wall,
                           controller_backend=self.controller_backend)
 
-    def reset(self, state: SnakeState | None = None) -> None:
-        """Start again at t = 0 from ``state`` (default: straight, at rest, at the origin): the data, the
-        controller's memory and the samples are reset; the model and the C form are kept."""
-        state = state if state is not None else SnakeState.straight(self.params.n_links)
-        params_match_state(self.params, state)
-        m, d = self.plant.model, self.plant.data
-        mujoco.mj_resetData(m, d)
-        self.plant.set_state(state)
-        if hasattr(self.controller, "reset"):
-            if self._fast is not None or _takes_robot(self.controller):
-                self.controller.reset(self.control_period, self.params)
-            else:
-                self.controller.reset(self.control_period)
-        if self._fast is not None:
-            self._fast.reset(self.control_period)
-        self._k = 0
-        self._table = SampleTable(self.params.n_links)
-        self._recorded = 0
-        self._status, self._message, self._details = "completed", "", {}
-        self._wall = 0.0
-        self._finished = False
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The MuJoCo model being stepped (``snake_mj.build_model``'s). Read it freely (names, sizes,
+        ``opt``); changing it (masses, friction numeric, timestep, integrator, actuators) makes the run
+        another than ``params`` and the C form describe: build a new ``Simulation`` (or pass ``model=``)
+        instead."""
+        return self.plant.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data of the current instant. Read it freely between calls (``qpos``, ``qvel``,
+        ``xpos``, ...; derived fields are those of the last step); to set a state use ``reset(state)``
+        or ``restore(snapshot)``: a direct write of ``qpos``/``qvel`` is not seen by the samples already
+        kept, and ``userdata`` (which arms the C controller) and ``ctrl`` (overwritten at every control
+        instant) must not be written."""
+        return self.plant.data
+
+    def reset(self, state: SnakeState | None = None, *, t0: float = 0.0, phase: float | None = None) -> None:
+        """Start again from ``state`` (default: straight, at rest, at the origin) at time ``t0`` [s], a whole
+        number of control periods (the gait and every time-dependent part then start at t0), or at the
+        gait phase ``phase`` [rad]: t0 = the control instant nearest to phase / omega (mod 2 pi, for a
+        gait with a frequency ``omega``, e.g. the serpenoid's omega t of eq. 28), at most omega *
+        control_period / 2 from the phase asked for. The data, the controller's memory and the samples are
+        reset; the model and the C form are kept. ParameterError (nothing changed) for a bad t0 or phase,
+        or both given."""
+        with self._exclusive("reset"):
+            state = state if state is not None else SnakeState.straight(self.params.n_links)
+            params_match_state(self.params, state)
+            k0 = self._start_instant(t0, phase)
+            m, d = self.plant.model, self.plant.data
+            mujoco.mj_resetData(m, d)
+            self.plant.set_state(state)
+            d.time = k0 * self.control_period
+            if hasattr(self.controller, "reset"):
+                if self._fast is not None or _takes_robot(self.controller):
+                    self.controller.reset(self.control_period, self.params)
+                else:
+                    self.controller.reset(self.control_period)
+            if self._fast is not None:
+                self._fast.reset(self.control_period)
+            self._k = k0
+            self._table = SampleTable(self.params.n_links)
+            self._recorded = 0
+            self._status, self._message, self._details = "completed", "", {}
+            self._wall = 0.0
+            self._finished = False
+
+    def _start_instant(self, t0: float, phase: float | None) -> int:
+        """The control instant a reset starts at (see ``reset``)."""
+        return start_instant(self.controller, self.control_period, t0, phase)
 
     def set_part(self, kind: str, part) -> None:
         """Replace the controller's part of ``kind`` ("path", "guidance", "heading", "gait") between
         ``advance`` calls; it takes effect from the current control instant. The part's memory (a filter,
         an integrator) is kept if it is of the same class, else it starts afresh. The C form keeps running:
-        where the new part has the same kernel only its parameters are rewritten, else the C form is
-        rebuilt (the closest-point hint and the other parts' memories are carried over)."""
-        parts = getattr(self.controller, "parts", None)
-        if parts is None or kind not in parts or parts[kind] is None:
-            raise ParameterError("kind", kind, f"a kind of part this controller has: "
-                                 f"{', '.join(k for k, v in (parts or {}).items() if v is not None)}")
-        old = parts[kind]
-        attribute = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait"}[kind]
-        setattr(self.controller, attribute, part)
-        if kind in ("guidance", "heading") and type(part) is not type(old):
-            setup = self.controller.setup(self.control_period, self.params.n_links, self.params)
-            setattr(self.controller, f"_{kind}_mem", part.init(setup))
-        if self._fast is not None:
-            from snake_mj import ccontrol
+        where the new part runs as the same kernel (or is called back in Python as the old one was) its
+        parameters are rewritten in the C configuration in place, nothing is rebuilt; only a part of
+        another kernel rebuilds the C form (the closest-point hint and the other parts' memories are
+        carried over).
 
-            old_fast = self._fast
-            self._fast = ccontrol.compile_controller(self.controller, self.plant,
-                                                     strict=self._backend_name == "native")
-            self._fast.set_control_period(self.control_period)
-            self._fast.adopt_memory(old_fast, fresh=None if type(part) is type(old) else kind)
+        Raises (changing nothing): ParameterError for a kind this controller has no part of, TypeError
+        for a part of another kind (``part.kind`` must be ``kind``), ParameterError when the backend cannot
+        run the new part (``controller_backend="native"`` and a part without a C kernel), ValueError when
+        the C configuration refuses its numbers."""
+        with self._exclusive("set_part"):
+            _replace_part(self.controller, kind, part, self.control_period, self.params, self._fast,
+                          self._rebuild)
+
+    def _rebuild(self, old_fast, kind: str, fresh: bool):
+        """A new C form of the controller after its part ``kind`` changed kernel; it continues from
+        ``old_fast``."""
+        from snake_mj import ccontrol
+
+        try:
+            fast = ccontrol.compile_controller(self.controller, self.plant, strict=self._backend_name == "native")
+        except ccontrol.NoCForm as why:
+            raise ParameterError("controller_backend", self._backend_name, f"'python' or 'auto' ({why})") \
+                from None
+        fast.set_control_period(self.control_period)
+        fast.adopt_memory(old_fast, fresh=kind if fresh else None)
+        self._fast = fast
+        return fast
 
     # -- running ---------------------------------------------------------------------------------------
     def advance(self, duration: float) -> Trajectory:
         """Simulate ``duration`` seconds (a whole number of control periods) from the current instant;
         returns the samples of this call (``trajectory`` has all of them). A run that stopped (status not
         "completed") cannot advance further. ParameterError, before any step, when this call would pass
-        a bound of ``snake_mj.limits`` (physics steps, memory of the kept samples)."""
+        a bound of ``snake_mj.limits`` (physics steps, memory of the kept samples). RuntimeError at once,
+        changing nothing, when another thread is inside a call of this Simulation."""
+        with self._exclusive("advance"):
+            return self._advance(duration)
+
+    def _advance(self, duration: float) -> Trajectory:
         n = check_period(check_positive("duration", duration), self.control_period, "duration",
                          "control period")
         limits.check_steps(duration, self.timestep)
@@ -350,10 +407,95 @@ class Simulation:
     def finish(self) -> Trajectory:
         """Evaluate the controller at the current instant and keep that last row (without stepping);
         returns the whole trajectory. ``simulate`` calls it at the end of the run."""
-        if self._status == "completed" and not self._finished:
-            self._run(self._k, final=True)
-            self._finished = True
-        return self.trajectory
+        with self._exclusive("finish"):
+            if self._status == "completed" and not self._finished:
+                self._run(self._k, final=True)
+                self._finished = True
+            return self.trajectory
+
+    # -- the current instant, snapshots --------------------------------------------------------------
+    def observe(self) -> Instant:
+        """The signals of the current control instant as the controller sees them, without stepping: an
+        ``snake_mj.instant.Instant`` (the heading law's inputs, e, theta~, theta_d, gamma, the state, and
+        the whole signal row the next ``advance`` keeps first). The controller is evaluated on copies of
+        its memories: nothing of the run changes (its memories, ``data.ctrl``, ``controller.last``). A
+        controller other than a ``PathFollowingController`` is not called (its signals are NaN)."""
+        with self._exclusive("observe"):
+            return self._observe()
+
+    def _observe(self) -> Instant:
+        n, k, dt = self.params.n_links, self._k, self.control_period
+        plant, d = self.plant, self.plant.data
+        motors = plant.idx.motors
+        ctrl = d.ctrl[motors].copy()
+        saved = _controller_memory(self.controller) if self._fast is None else None  # C: fast's own memory
+        try:
+            if self._fast is not None:
+                return _observe_c(self._fast, k, dt, n)
+            return _observe_python(self.controller, plant, k, dt, n)
+        finally:
+            d.ctrl[motors] = ctrl
+            if saved is not None:
+                _set_controller_memory(self.controller, saved)
+
+    def snapshot(self, samples: bool = True) -> Snapshot:
+        """This simulation at the current control instant as plain, picklable data (``snake_mj.instant.
+        Snapshot``): time, MuJoCo's state, the controller's memories, the C form's memory and the parts;
+        with ``samples``, also the samples kept so far. ``restore`` continues from it bit for bit."""
+        with self._exclusive("snapshot"):
+            m, d = self.plant.model, self.plant.data
+            state = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
+            mujoco.mj_getState(m, d, state, _STATE_SPEC)
+            warnings = np.array([[d.warning[w].lastinfo, d.warning[w].number] for w in range(len(d.warning))])
+            parts = getattr(self.controller, "parts", None)
+            return Snapshot(k=self._k, t=self.t, setup=self._setup_key(), mj_state=state, mj_spec=_STATE_SPEC,
+                            warnings=warnings, parts=dict(parts) if parts is not None else None,
+                            controller_memory=_controller_memory(self.controller),
+                            c_memory=self._fast.memory_state() if self._fast is not None else None,
+                            status=self._status, message=self._message, details=copy.deepcopy(self._details),
+                            finished=self._finished, samples=self._table.array() if samples else None)
+
+    def restore(self, snapshot: Snapshot) -> None:
+        """Continue from ``snapshot`` (of this simulation, or of one with the same setup): the state, the
+        time, the controller's parts and memories, the C form's memory, the status and (if the snapshot
+        has them) the samples; without them the samples start afresh at the snapshot's instant. The run
+        that follows is the one that followed the snapshot, bit for bit. ParameterError for a snapshot of
+        another setup; RuntimeError with a recorder attached (it would receive time going backwards)."""
+        with self._exclusive("restore"):
+            if not isinstance(snapshot, Snapshot):
+                raise TypeError(f"restore: expected a snake_mj.instant.Snapshot, got {type(snapshot).__name__}")
+            if snapshot.setup != self._setup_key():
+                raise ParameterError("snapshot", f"a snapshot of {snapshot.setup}", f"a snapshot of a simulation "
+                                     f"with this setup ({self._setup_key()})")
+            if self.recorder is not None:
+                raise RuntimeError("restore: a recorder is attached, and it would receive the samples of a "
+                                   "time going backwards; restore into a Simulation without a recorder")
+            if snapshot.parts is not None:
+                for kind, part in snapshot.parts.items():
+                    if part is not None and self.controller.parts[kind] is not part:
+                        _replace_part(self.controller, kind, part, self.control_period, self.params,
+                                      self._fast, self._rebuild)
+            m, d = self.plant.model, self.plant.data
+            mujoco.mj_setState(m, d, snapshot.mj_state, snapshot.mj_spec)
+            for w, (lastinfo, number) in enumerate(snapshot.warnings):
+                d.warning[w].lastinfo, d.warning[w].number = int(lastinfo), int(number)
+            if snapshot.controller_memory is not None:
+                _set_controller_memory(self.controller, snapshot.controller_memory)
+            if self._fast is not None:
+                self._fast.set_memory_state(snapshot.c_memory)
+            self._k = snapshot.k
+            self._table = SampleTable(self.params.n_links)
+            if snapshot.samples is not None:
+                for row in snapshot.samples:
+                    self._table.append()[:] = row
+            self._recorded = self._table.rows
+            self._status, self._message = snapshot.status, snapshot.message
+            self._details = copy.deepcopy(snapshot.details)
+            self._finished = snapshot.finished
+
+    def _setup_key(self) -> tuple:
+        return (self.params, self.timestep, self.control_period, mujoco.mjtIntegrator(
+            self.plant.model.opt.integrator).name, self.friction, self.controller_backend)
 
     def _run(self, k_end: int, final: bool) -> None:
         if self._status != "completed":
@@ -558,6 +700,163 @@ class Simulation:
         ``snake_mj.signals.SIGNALS``; the recorder takes what it sends from there)."""
         self._recorded = hi
         self.recorder.append_rows(self._table.view(lo, hi))
+
+
+#: the MuJoCo state a snapshot keeps: everything an integration reads, except the userdata (which only
+#: arms the C controller inside an advance)
+_STATE_SPEC = int(mujoco.mjtState.mjSTATE_INTEGRATION) & ~int(mujoco.mjtState.mjSTATE_USERDATA)
+#: what a PathFollowingController carries from one control instant to the next
+_MEMORY_ATTRIBUTES = ("_hint", "_guidance_mem", "_heading_mem", "last")
+
+
+def start_instant(controller, control_period: float, t0: float, phase: float | None) -> int:
+    """The control instant k0 a reset at time ``t0`` or gait phase ``phase`` starts at (``Simulation.reset``);
+    ParameterError naming ``t0`` or ``phase``."""
+    if phase is not None:
+        if t0 != 0.0:
+            raise ParameterError("phase", phase, "either t0 or phase, not both")
+        omega = getattr(getattr(controller, "gait", None), "omega", None)
+        if omega is None or not (isinstance(phase, (int, float)) and math.isfinite(phase)):
+            raise ParameterError("phase", phase, "a finite gait phase [rad], for a controller whose gait has a "
+                                 "frequency omega (e.g. the serpenoid)")
+        if omega <= 0:
+            raise ParameterError("phase", phase, f"a gait with omega > 0 (omega = {omega:g} rad/s)")
+        return int(round((phase % (2 * math.pi)) / (omega * control_period)))
+    if not isinstance(t0, (int, float)) or not math.isfinite(t0) or t0 < 0:
+        raise ParameterError("t0", t0, "a finite start time >= 0 [s], a whole number of control periods")
+    if t0 == 0.0:
+        return 0
+    return check_period(t0, control_period, "t0", "control period")
+
+
+def _controller_memory(controller) -> dict | None:
+    """Deep copies of what ``controller`` carries between control instants (a PathFollowingController's
+    hint, part memories and ``last``), or None for another controller."""
+    if not _takes_robot(controller):
+        return None
+    return copy.deepcopy({name: getattr(controller, name, None) for name in _MEMORY_ATTRIBUTES})
+
+
+def _set_controller_memory(controller, memory: dict) -> None:
+    for name, value in copy.deepcopy(memory).items():
+        setattr(controller, name, value)
+
+
+def _observe_c(fast, k: int, dt: float, n: int) -> Instant:
+    """The C form evaluated once at instant k on copies of its memory (restored after)."""
+    from snake_mj.ccontrol import HOOK_FAILED
+
+    saved = fast.memory_state()
+    try:
+        code = fast(k * dt)
+        row = fast.record.copy()
+        row[fast._sig["t"][0]] = k * dt
+        fault = ""
+        if code == HOOK_FAILED:
+            fault = f"a part in Python raised: {fast.take_hook_error()!r}"
+        elif code:
+            fault = fast.explain(code)
+        if fault:
+            _blank_controller_signals(row, n)
+        return Instant.from_row(k, dt, n, row, None if fault else fast.heading_inputs(), fault)
+    finally:
+        fast.set_memory_state(saved)
+
+
+def _observe_python(controller, plant: Plant, k: int, dt: float, n: int) -> Instant:
+    """The Python controller evaluated once at instant k (the caller restores its memories); the heading
+    law's context is taken as the law receives it."""
+    table = SampleTable(n)
+    off = table.offsets
+    row = np.full(table.width, np.nan)
+    cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
+    row[off["t"][0]], row[off["heading"][0]], row[off["heading_rate"][0]] = k * dt, heading, hr
+    for name, value in (("cm", cm), ("joint_angles", q), ("link_angles", theta), ("cm_velocity", cmv),
+                        ("joint_rates", qd)):
+        lo, hi = off[name]
+        row[lo:hi] = value
+    if not _takes_robot(controller):
+        return Instant.from_row(k, dt, n, row, None)
+    seen = {}
+    law = controller.heading_law
+
+    class _Spy:        # takes the context the heading law receives, and calls the law
+        kind = "heading"
+
+        def __call__(self, ctx, mem):
+            seen["ctx"] = ctx
+            return law(ctx, mem)
+
+    controller.heading_law = _Spy()
+    fault = ""
+    try:
+        obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+        tau = np.asarray(controller(k * dt, obs), dtype=float)
+        info = controller.last
+        lo, hi = off["torques"]
+        row[lo:hi] = tau
+        lo, hi = off["applied_torques"]
+        row[lo:hi] = plant.applied_torques(tau)
+        for name in _INFO_SIGNALS:
+            lo, hi = off[name]
+            row[lo:hi] = getattr(info, name)
+    except (ControllerFault, np.linalg.LinAlgError) as exc:
+        fault = f"{type(exc).__name__}: {exc}"
+    finally:
+        controller.heading_law = law
+    ctx = seen.get("ctx")
+    inputs = None if ctx is None or fault else dict(theta_d_dot=ctx.theta_d_dot, theta_d_ddot=ctx.theta_d_ddot,
+                                                    S=ctx.gait[0], S_dot=ctx.gait[1], S_ddot=ctx.gait[2])
+    return Instant.from_row(k, dt, n, row, inputs, fault)
+
+
+def _blank_controller_signals(row: np.ndarray, n: int) -> None:
+    off = SIGNALS.offsets(n)
+    for name in _INFO_SIGNALS + ("torques", "applied_torques"):
+        lo, hi = off[name]
+        row[lo:hi] = np.nan
+
+
+_PART_ATTRIBUTES = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait"}
+
+
+def check_part(controller, kind: str, part) -> None:
+    """ParameterError unless ``controller`` has a part of ``kind``; TypeError unless ``part`` is a part of
+    that kind (``part.kind == kind``). Checked before anything is replaced."""
+    parts = getattr(controller, "parts", None)
+    if parts is None or kind not in parts or parts[kind] is None:
+        raise ParameterError("kind", kind, f"a kind of part this controller has: "
+                             f"{', '.join(k for k, v in (parts or {}).items() if v is not None)}")
+    got = getattr(part, "kind", None)
+    if got != kind:
+        what = f"a {got} part" if isinstance(got, str) and got else "not a part"
+        raise TypeError(f"set_part({kind!r}, ...): expected a {kind} part (a controllers part whose kind is "
+                        f"{kind!r}), got {type(part).__name__} ({what})")
+
+
+def _replace_part(controller, kind: str, part, control_period: float, params: SnakeParams, fast,
+                  rebuild) -> None:
+    """Put ``part`` into ``controller`` (``Simulation.set_part``; also the batch's): checked first; the C form
+    ``fast`` (or None) takes it in place, or ``rebuild(fast, kind, fresh)`` makes a new one. On any failure
+    the controller, its memories and the C form are as before."""
+    check_part(controller, kind, part)
+    attribute = _PART_ATTRIBUTES[kind]
+    old = getattr(controller, attribute)
+    fresh = type(part) is not type(old)
+    memory_attribute = f"_{kind}_mem"
+    old_memory = getattr(controller, memory_attribute, None)
+    setattr(controller, attribute, part)
+    try:
+        if kind in ("guidance", "heading") and fresh:
+            setup = controller.setup(control_period, params.n_links, params)
+            setattr(controller, memory_attribute, part.init(setup))
+        if fast is not None and not fast.replace_part(kind, fresh):
+            rebuild(fast, kind, fresh)
+    except BaseException:
+        setattr(controller, attribute, old)
+        if kind in ("guidance", "heading"):
+            setattr(controller, memory_attribute, old_memory)
+        raise
 
 
 #: the signals a controller's ``last`` (ControlInfo) gives
