@@ -42,10 +42,10 @@ from snake_mj.faults import ControllerFault
 from snake_mj.model import CONTROL_USERDATA, build_model
 from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Plant
-from snake_mj.sim import check_period
+from snake_mj.sim import check_period, start_instant
 from snake_mj.state import SnakeState, params_match_state
 
-__all__ = ["BatchTrajectory", "MAX_RECORD_BYTES", "simulate_batch"]
+__all__ = ["BatchTrajectory", "MAX_RECORD_BYTES", "SimulationBatch", "simulate_batch"]
 
 #: Largest trajectory simulate_batch allocates [bytes]; raise record_every for longer or larger batches.
 MAX_RECORD_BYTES = 4 * 2**30
@@ -159,10 +159,385 @@ def _warning_names(counts: np.ndarray) -> str:
     return ", ".join(f"{w.name} ({int(counts[int(w)])}x)" for w in warns if counts[int(w)] > 0)
 
 
+class SimulationBatch:
+    """B snakes stepped together, each as its own ``snake_mj.Simulation`` with friction "native" would be
+    stepped, bit for bit: per-snake ``reset``, ``set_part`` and ``observe``, and ``advance`` for all.
+
+    Each snake has its own control instant k_i (a reset puts one snake back to its t0 while the others go
+    on), its own controller and C form (``snake_mj.ccontrol``), evaluated inside its step on MuJoCo's batch
+    threads (see the module docstring). A snake that stops (diverged, controller fault) stays stopped, its
+    rows NaN, until ``reset(i)``.
+
+    Args:
+        scenarios: as ``simulate_batch``: a list of ``snake_mj.scenario.Scenario`` or ``(scenario,
+            initial_states)``; every scenario has the same N, timestep, control period and integrator.
+        nthread: threads of the MuJoCo batch (0: all CPUs); persistent: ``mujoco.batch.Batch(persistent=)``.
+        initial_states: a ``SnakeState`` per scenario (default: each scenario's ``initial_state()``).
+
+    Attributes:
+        n_snakes: B; n_links: N; control_period [s]; timestep [s]; controllers: each snake's controller;
+        k: (B,) the control instant of each snake (a copy); t: (B,) its time [s];
+        status: (B,) "completed", "diverged", "controller_fault" or "interrupted"; message: (B,) why.
+
+    Use it as a context manager, or call ``close()``, to give the native controller slots back (also done
+    when it is garbage collected).
+    """
+
+    def __init__(self, scenarios, *, nthread: int = 0, persistent: bool = False, initial_states=None):
+        scenarios, initial = _normalise(scenarios)
+        if initial_states is not None:
+            initial = list(initial_states)
+            if len(initial) != len(scenarios):
+                raise ParameterError("initial_states", f"{len(initial)} states", f"one per scenario "
+                                     f"({len(scenarios)})")
+        if not native.available():
+            raise native.NativeUnavailable(f"the batch runs the controllers in C: {native.why_unavailable()}")
+        self.n_links = _common(scenarios, "n_links")
+        self.timestep = _common(scenarios, "timestep")
+        self.control_period = _common(scenarios, "control_period")
+        self.integrator = _common(scenarios, "integrator")
+        for s in scenarios:
+            _check_friction(s)
+        self.nthread = check_int("nthread", nthread, 0)
+        self.substeps = check_period(self.control_period, self.timestep, "control_period", "timestep")
+        self.n_snakes = len(scenarios)
+        self.width = signals.SIGNALS.size(self.n_links)
+        self._sig = signals.SIGNALS.offsets(self.n_links)
+        self._plants: dict[SnakeParams, Plant] = {}
+        self._records = np.full((self.n_snakes, self.width), np.nan)
+        self._scenarios = list(scenarios)
+        self._initial = list(initial)
+        self._params = [s.params() for s in scenarios]
+        self.controllers: list = [None] * self.n_snakes
+        self._fast: list = [None] * self.n_snakes
+        for i in range(self.n_snakes):
+            self._install(i, scenarios[i], self._params[i])
+        self._batch = mujoco.batch.Batch(self._plants[self._params[0]].model, self.n_snakes, self.nthread,
+                                         persistent)
+        self._set_models()
+        b = self._batch
+        self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self._ud, self._time = b.bind("userdata"), b.bind("time")
+        self._xfrc, self._warm = b.bind("xfrc_applied"), b.bind("qacc_warmstart")
+        self._warnings = b.warning[:, :, 1]   # (B, mjNWARNING), live
+        self._k = np.zeros(self.n_snakes, dtype=np.int64)
+        self._alive = np.ones(self.n_snakes, dtype=bool)
+        self._status = ["completed"] * self.n_snakes
+        self._message = [""] * self.n_snakes
+        self.wall_time = 0.0
+        b.reset(stage=_STAGE_NONE)
+        for i in range(self.n_snakes):
+            self._start(i, self._initial[i], 0)
+
+    # -- set-up ----------------------------------------------------------------------------------------
+    def _plant(self, p: SnakeParams) -> Plant:
+        """One compiled model (and plant, for the indices and the initial qpos/qvel) per parameter set."""
+        if p not in self._plants:
+            m = build_model(p, timestep=self.timestep, integrator=self.integrator)
+            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # as snake_mj.sim
+            self._plants[p] = Plant(p, m)
+        return self._plants[p]
+
+    def _install(self, i: int, scenario, p: SnakeParams) -> None:
+        """Snake i's controller and its C form, on the model of ``p``."""
+        plant = self._plant(p)
+        ctrl = scenario.make_controller()
+        why = native_support(ctrl, plant)
+        if why:
+            raise ParameterError(f"scenarios[{i}]", getattr(scenario.heading, "name", scenario.heading),
+                                 f"a controller with a C form in the batch ({why})")
+        c = CController(ctrl, plant, any_data=True, record=self._records[i])
+        if self._fast[i] is not None:
+            self._fast[i].detach()
+        self.controllers[i], self._fast[i] = ctrl, c
+
+    def _set_models(self) -> None:
+        # always: the batch then steps these very models, which the controllers were attached to
+        self._batch.set_models([self._plants[p].model for p in self._params])
+
+    def _start(self, i: int, state: SnakeState, k0: int) -> None:
+        """Snake i at control instant k0 from ``state``: its data, its controller's memory, its status."""
+        p = self._params[i]
+        params_match_state(p, state)
+        plant = self._plants[p]
+        self._batch.reset([i], stage=_STAGE_NONE)
+        plant.set_state(state)
+        self._qpos[i], self._qvel[i], self._ctrl[i] = plant.data.qpos, plant.data.qvel, 0.0
+        self._time[i] = k0 * self.control_period
+        self.controllers[i].reset(self.control_period, p)
+        self._fast[i].reset(self.control_period)
+        self._k[i] = k0
+        self._alive[i] = True
+        self._status[i], self._message[i] = "completed", ""
+
+    # -- state -----------------------------------------------------------------------------------------
+    @property
+    def k(self) -> np.ndarray:
+        return self._k.copy()
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._k * self.control_period
+
+    @property
+    def status(self) -> tuple[str, ...]:
+        return tuple(self._status)
+
+    @property
+    def message(self) -> tuple[str, ...]:
+        return tuple(self._message)
+
+    @property
+    def controller_backend(self) -> tuple[str, ...]:
+        """(B,) "native" or "mixed" per snake."""
+        return tuple(c.backend for c in self._fast)
+
+    def _index(self, i) -> int:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n_snakes:
+            raise ParameterError("i", i, f"a snake of the batch, 0 <= i < {self.n_snakes}")
+        return int(i)
+
+    def reset(self, i: int, state: SnakeState | None = None, *, t0: float = 0.0, phase: float | None = None,
+              scenario=None) -> None:
+        """Start snake i again from ``state`` (default: its initial state) at time ``t0`` or gait phase
+        ``phase``, as ``Simulation.reset``. ``scenario``: run another scenario on that snake from now on
+        (same N, timestep, control period and integrator as the batch; its physical parameters and parts
+        may differ, e.g. a randomised friction); its ``initial_state()`` is then the default state.
+        ParameterError, changing nothing, for bad values."""
+        i = self._index(i)
+        if scenario is not None:
+            if not _is_run(scenario):
+                raise ParameterError("scenario", scenario, "a snake_mj.scenario.Scenario")
+            for name in ("n_links", "timestep", "control_period", "integrator"):
+                if getattr(scenario, name) != getattr(self, name):
+                    raise ParameterError(name, getattr(scenario, name), f"the batch's {name} "
+                                         f"({getattr(self, name)})")
+            _check_friction(scenario)
+            p = scenario.params()
+            state = state if state is not None else scenario.initial_state()
+            params_match_state(p, state)
+            controller = scenario.make_controller()
+            k0 = start_instant(controller, self.control_period, t0, phase)
+            self._install(i, scenario, p)
+            self._scenarios[i], self._params[i], self._initial[i] = scenario, p, state
+            self._set_models()
+        else:
+            state = state if state is not None else self._initial[i]
+            params_match_state(self._params[i], state)
+            k0 = start_instant(self.controllers[i], self.control_period, t0, phase)
+        self._start(i, state, k0)
+
+    def set_part(self, i: int, kind: str, part) -> None:
+        """Replace snake i's part of ``kind``, as ``Simulation.set_part`` (in place in its C form where the
+        kernel is the same; checked before anything changes)."""
+        i = self._index(i)
+        from snake_mj.sim import _replace_part
+
+        def rebuild(old, kind, fresh):
+            plant = self._plants[self._params[i]]
+            c = CController(self.controllers[i], plant, any_data=True, record=self._records[i])
+            c.set_control_period(self.control_period)
+            c.adopt_memory(old, fresh=kind if fresh else None)
+            old.detach()
+            self._fast[i] = c
+            return c
+
+        _replace_part(self.controllers[i], kind, part, self.control_period, self._params[i], self._fast[i],
+                      rebuild)
+
+    # -- running ---------------------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _armed(self):
+        """The native friction on every snake and each controller armed in its snake's userdata."""
+        ud = self._ud
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(native.native_friction(*(pl.model for pl in self._plants.values()), ud))
+            for i, c in enumerate(self._fast):
+                ud[i, :CONTROL_USERDATA] = c.arm_values(self.control_period)
+            try:
+                yield ud
+            finally:
+                ud[:, :CONTROL_USERDATA] = 0.0
+
+    def _stop(self, ids, why: str, text) -> None:
+        """Stop the snakes ``ids`` (mask); ``text`` is a message or a function of the snake."""
+        alive = self._alive
+        for i in np.flatnonzero(ids & alive):
+            alive[i], self._status[i] = False, why
+            self._message[i] = text(i) if callable(text) else text
+        self._ctrl[~alive] = 0.0
+        self._ud[~alive, TICK] = -1.0
+
+    def _evaluate(self, ud, step: bool, t_of) -> None:
+        """Evaluate the alive snakes' controllers at their instants, in a step's first forward pass
+        (``step``) or in a forward pass alone; stop those that fault."""
+        alive = self._alive
+        everyone = alive.all()
+        if everyone:
+            ud[:, TICK] = self._k
+        else:
+            ud[alive, TICK] = self._k[alive]
+        ids = None if everyone else np.flatnonzero(alive)
+        try:
+            if step:     # evaluates each controller at t_k in the step's first forward pass
+                self._batch.step(ids, nstep=1, stage=_STAGE_NONE)
+            else:        # evaluated, not integrated
+                self._batch.forward(ids, stage=_STAGE_ACC)
+        except mujoco.batch.SimulationError as exc:  # those snakes kept their previous state
+            failed = np.zeros(self.n_snakes, dtype=bool)
+            failed[exc.ids] = True
+            self._stop(failed, "diverged", lambda i: f"t = {t_of(i):.4f} s: MuJoCo raised: "
+                                                     f"{self._batch.error(int(i))}")
+        codes = ud[:, CODE]
+        if (ud[:, TICK] != -1.0).any():   # each ran once (stopped snakes hold -1)
+            raise RuntimeError("the native controllers did not run inside the batch's steps: another "
+                               "control callback replaced the native one")
+        if codes.any():
+            _faults(self._fast, codes.astype(int), alive, self._stop, t_of, self._warnings)
+
+    def advance(self, duration: float, *, record_every: int = 1, progress=None) -> np.ndarray | None:
+        """Simulate ``duration`` seconds (a whole number of control periods) for every running snake.
+
+        Returns the samples of the instants stepped from, (B, rows, width) with the columns of
+        ``snake_mj.signals.SIGNALS`` (each snake's own t in column "t"; NaN where a snake had stopped):
+        every ``record_every``-th one from this call's first instant (rows = ceil(n / record_every) for n
+        control periods), as ``Simulation.advance`` returns them; ``record_every=0``: keep none and return
+        None (the cheapest). ``progress``: optional ``(t, duration)``, about every 1 %.
+        """
+        n = check_period(check_positive("duration", duration), self.control_period, "duration", "control period")
+        record_every = check_int("record_every", record_every, 0)
+        rows = -(-n // record_every) if record_every else 0
+        if self.n_snakes * rows * self.width * 8 > MAX_RECORD_BYTES:
+            raise ParameterError("record_every", record_every,
+                                 f"a value that keeps the samples under {MAX_RECORD_BYTES / 2**30:g} GiB "
+                                 f"({self.n_snakes} snakes x {rows} rows x {self.width} values would take "
+                                 f"{self.n_snakes * rows * self.width * 8 / 2**30:.1f} GiB)")
+        table = np.full((self.n_snakes, rows, self.width), np.nan) if record_every else None
+        records, alive, dt, t_col = self._records, self._alive, self.control_period, self._sig["t"][0]
+        progress_every = max(1, n // 100)
+        substeps = self.substeps
+        started = time.perf_counter()
+        with self._armed() as ud:
+            try:
+                for j in range(n):
+                    if not alive.any():
+                        break
+                    self._evaluate(ud, True, lambda i: self._k[i] * dt)
+                    if record_every and j % record_every == 0:
+                        r = j // record_every
+                        table[alive, r] = records[alive]
+                        table[alive, r, t_col] = self._k[alive] * dt
+                    if progress is not None and j % progress_every == 0:
+                        progress(j * dt, duration)
+                    if substeps > 1 and alive.any():
+                        self._batch.step(None if alive.all() else np.flatnonzero(alive), nstep=substeps - 1,
+                                         stage=_STAGE_NONE)
+                    self._k[alive] += 1
+                    # a state that became non-finite is found by the controller at the next instant
+                    # (code 1: "the state became non-finite"), or at the last one, which is evaluated too
+            except KeyboardInterrupt:
+                self._stop(alive.copy(), "interrupted", "interrupted")
+            finally:
+                self.wall_time += time.perf_counter() - started
+        return table
+
+    def evaluate(self) -> np.ndarray:
+        """Evaluate every running snake's controller at its current instant without stepping, and return
+        the rows (B, width) (NaN for stopped snakes; a snake that faults here stops). This is
+        ``Simulation.finish``'s last row; ``simulate_batch`` ends with it. Unlike ``observe`` the
+        controllers' memories move on (as after a control instant)."""
+        out = np.full((self.n_snakes, self.width), np.nan)
+        dt = self.control_period
+        started = time.perf_counter()
+        with self._armed() as ud:
+            if self._alive.any():
+                self._evaluate(ud, False, lambda i: self._k[i] * dt)
+            alive = self._alive
+            out[alive] = self._records[alive]
+            out[alive, self._sig["t"][0]] = self._k[alive] * dt
+        self.wall_time += time.perf_counter() - started
+        return out
+
+    def observe(self) -> list:
+        """The current instant of every snake as ``Simulation.observe`` gives it: a list of B
+        ``snake_mj.instant.Instant`` (the heading law's inputs, e, theta~, theta_d, gamma, the state and the
+        row the next ``advance`` keeps first). Nothing of the run changes. A stopped snake's Instant holds
+        its state, its controller signals NaN and ``fault`` its status."""
+        from snake_mj.instant import Instant
+        from snake_mj.sim import _blank_controller_signals
+
+        saved = [c.memory_state() for c in self._fast]
+        ctrl, xfrc, warm = self._ctrl.copy(), self._xfrc.copy(), self._warm.copy()
+        rows = np.full((self.n_snakes, self.width), np.nan)
+        ok = self._alive.copy()
+        dt, n = self.control_period, self.n_links
+        codes = np.zeros(self.n_snakes, dtype=int)
+        try:
+            with self._armed() as ud:
+                if ok.any():
+                    ud[ok, TICK] = self._k[ok]
+                    ud[~ok, TICK] = -1.0
+                    self._batch.forward(None if ok.all() else np.flatnonzero(ok), stage=_STAGE_ACC)
+                    codes = ud[:, CODE].astype(int)
+                rows[ok] = self._records[ok]
+            out = []
+            for i, c in enumerate(self._fast):
+                row = rows[i]
+                fault = ""
+                if not ok[i]:
+                    row = self._state_row(i)
+                    fault = f"{self._status[i]}: {self._message[i]}"
+                elif codes[i]:
+                    fault = c.explain(codes[i]) if codes[i] != HOOK_FAILED else \
+                        f"a part in Python raised: {c.take_hook_error()!r}"
+                    _blank_controller_signals(row, n)
+                row[self._sig["t"][0]] = self._k[i] * dt
+                out.append(Instant.from_row(int(self._k[i]), dt, n, row,
+                                            None if fault else c.heading_inputs(), fault))
+            return out
+        finally:
+            for c, m in zip(self._fast, saved):
+                c.set_memory_state(m)
+            self._ctrl[:], self._xfrc[:], self._warm[:] = ctrl, xfrc, warm
+
+    def _state_row(self, i: int) -> np.ndarray:
+        """A signal row with snake i's state only."""
+        plant = self._plants[self._params[i]]
+        plant.data.qpos[:], plant.data.qvel[:] = self._qpos[i], self._qvel[i]
+        cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
+        row = np.full(self.width, np.nan)
+        off = self._sig
+        row[off["heading"][0]], row[off["heading_rate"][0]] = heading, hr
+        for name, value in (("cm", cm), ("joint_angles", q), ("link_angles", theta), ("cm_velocity", cmv),
+                            ("joint_rates", qd)):
+            lo, hi = off[name]
+            row[lo:hi] = value
+        return row
+
+    def close(self) -> None:
+        """Give the native controller slots back."""
+        for c in self._fast:
+            if c is not None:
+                c.detach()
+
+    def __enter__(self) -> SimulationBatch:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _check_friction(s) -> None:
+    if s.friction not in ("auto", "native"):
+        raise ParameterError("friction", s.friction, "'auto' or 'native' in the batch (the native friction "
+                             "callback runs the controllers inside the batch's steps)")
+
+
 def simulate_batch(scenarios, duration: float | None = None, record_every: int = 1, *,
                    nthread: int = 0, persistent: bool = False,
                    progress: Callable[[float, float], None] | None = None) -> BatchTrajectory:
-    """Simulate B scenarios in lockstep (see the module docstring).
+    """Simulate B scenarios in lockstep (see the module docstring): a ``SimulationBatch`` advanced by
+    ``duration``, then evaluated at the last instant.
 
     Args:
         scenarios: a list of ``snake_mj.scenario.Scenario`` (each starts from its ``initial_state()``; the
@@ -185,19 +560,16 @@ def simulate_batch(scenarios, duration: float | None = None, record_every: int =
     if not native.available():
         raise native.NativeUnavailable(f"simulate_batch runs the controllers in C: {native.why_unavailable()}")
     n_links = _common(scenarios, "n_links")
-    timestep = _common(scenarios, "timestep")
     control_period = _common(scenarios, "control_period")
-    integrator = _common(scenarios, "integrator")
+    _common(scenarios, "timestep")
+    _common(scenarios, "integrator")
     for s in scenarios:
-        if s.friction not in ("auto", "native"):
-            raise ParameterError("friction", s.friction, "'auto' or 'native' in the batch (the native friction "
-                                 "callback runs the controllers inside the batch's steps)")
+        _check_friction(s)
     if duration is None:
         duration = _common(scenarios, "duration")
     duration = check_positive("duration", duration)
     record_every = check_int("record_every", record_every, 1)
-    nthread = check_int("nthread", nthread, 0)
-    substeps = check_period(control_period, timestep, "control_period", "timestep")
+    check_int("nthread", nthread, 0)
     n_ticks = check_period(duration, control_period, "duration", "control period")
     n_sim = len(scenarios)
     rows = n_ticks // record_every + 1 + (n_ticks % record_every != 0)  # ... and the last instant
@@ -207,123 +579,28 @@ def simulate_batch(scenarios, duration: float | None = None, record_every: int =
                              f"a value that keeps the trajectory under {MAX_RECORD_BYTES / 2**30:g} GiB "
                              f"({n_sim} snakes x {rows} rows x {width} values would take "
                              f"{n_sim * rows * width * 8 / 2**30:.1f} GiB)")
-
-    # one compiled model (and plant, for the indices and the initial qpos/qvel) per parameter set
-    params = [s.params() for s in scenarios]
-    plants: dict[SnakeParams, Plant] = {}
-    for p in params:
-        if p not in plants:
-            m = build_model(p, timestep=timestep, integrator=integrator)
-            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # as snake_mj.sim
-            plants[p] = Plant(p, m)
-    controllers, fast = [], []
-    records = np.full((n_sim, width), np.nan)
-    for k, (s, p) in enumerate(zip(scenarios, params)):
-        ctrl = s.make_controller()
-        why = native_support(ctrl, plants[p])
-        if why:
-            raise ParameterError(f"scenarios[{k}]", s.heading.name, f"a controller with a C form in the batch "
-                                 f"({why})")
-        c = CController(ctrl, plants[p], any_data=True, record=records[k])
-        ctrl.reset(control_period, p)
-        c.reset(control_period)
-        controllers.append(ctrl)
-        fast.append(c)
-    qpos0 = np.empty((n_sim, plants[params[0]].model.nq))
-    qvel0 = np.empty((n_sim, plants[params[0]].model.nv))
-    for k, (p, state) in enumerate(zip(params, initial)):
-        params_match_state(p, state)
-        plants[p].set_state(state)
-        qpos0[k], qvel0[k] = plants[p].data.qpos, plants[p].data.qvel
-
-    model = plants[params[0]].model
-    batch = mujoco.batch.Batch(model, n_sim, nthread, persistent)
-    # always: the batch then steps these very models, which the controllers were attached to
-    batch.set_models([plants[p].model for p in params])
-    qpos, qvel, ctrl = batch.bind("qpos"), batch.bind("qvel"), batch.bind("ctrl")
-    ud = batch.bind("userdata")
-    batch.reset(stage=_STAGE_NONE)
-    qpos[:], qvel[:], ctrl[:] = qpos0, qvel0, 0.0
-
-    table = np.full((n_sim, rows, width), np.nan)
-    t_col = signals.SIGNALS.offsets(n_links)["t"][0]
-    times = np.append(np.arange(n_ticks // record_every + 1) * record_every,
-                      [n_ticks] if n_ticks % record_every else []) * control_period
-    alive = np.ones(n_sim, dtype=bool)
-    status, message = ["completed"] * n_sim, [""] * n_sim
-    progress_every = max(1, n_ticks // 100)
-    warning_counts = batch.warning[:, :, 1]  # (B, mjNWARNING), live: (lastinfo, number)[..., 1]
-
-    def stop(ids, why: str, text) -> None:
-        """Stop the snakes ``ids`` (mask); ``text`` is a message or a function of the snake."""
-        for i in np.flatnonzero(ids & alive):
-            alive[i], status[i] = False, why
-            message[i] = text(i) if callable(text) else text
-        ctrl[~alive] = 0.0
-        ud[~alive, TICK] = -1.0
-
-    started = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        stack.enter_context(native.native_friction(*(pl.model for pl in plants.values()), ud))
-        for k, c in enumerate(fast):
-            ud[k, :CONTROL_USERDATA] = c.arm_values(control_period)
-        stack.callback(lambda: [c.detach() for c in fast])
-        try:
-            for k in range(n_ticks + 1):
-                t = k * control_period
-                everyone = alive.all()
-                if everyone:
-                    ud[:, TICK] = k
-                else:
-                    ud[alive, TICK] = k
-                ids = None if everyone else np.flatnonzero(alive)
-                try:
-                    if k < n_ticks:   # evaluates each controller at t_k in the step's first forward pass
-                        batch.step(ids, nstep=1, stage=_STAGE_NONE)
-                    else:             # the last instant: evaluated, not integrated
-                        batch.forward(ids, stage=_STAGE_ACC)
-                except mujoco.batch.SimulationError as exc:  # those snakes kept their previous state
-                    failed = np.zeros(n_sim, dtype=bool)
-                    failed[exc.ids] = True
-                    stop(failed, "diverged", lambda i: f"t = {t:.4f} s: MuJoCo raised: {batch.error(int(i))}")
-                codes = ud[:, CODE]
-                if (ud[:, TICK] != -1.0).any():   # each ran once (stopped snakes hold -1)
-                    raise RuntimeError("the native controllers did not run inside the batch's steps: another "
-                                       "control callback replaced the native one")
-                if codes.any():
-                    _faults(fast, codes.astype(int), alive, stop, t, warning_counts)
-                keep = k % record_every == 0 or k == n_ticks
-                if keep:
-                    r = k // record_every if k % record_every == 0 else rows - 1
-                    table[alive, r] = records[alive]
-                    table[alive, r, t_col] = t
-                if progress is not None and k % progress_every == 0:
-                    progress(t, duration)
-                if k == n_ticks or not alive.any():
-                    break
-                if substeps > 1:
-                    batch.step(None if alive.all() else np.flatnonzero(alive), nstep=substeps - 1,
-                               stage=_STAGE_NONE)
-                # a state that became non-finite is found by the controller at the next instant, t + period
-                # (code 1: "the state became non-finite"), or at the last one, which is evaluated too
-        except KeyboardInterrupt:
-            stop(alive.copy(), "interrupted", "interrupted")
-        finally:
-            ud[:, :CONTROL_USERDATA] = 0.0
-    wall = time.perf_counter() - started
-    if progress is not None and all(s == "completed" for s in status):
-        progress(duration, duration)
-    return BatchTrajectory(table=table, n_links=n_links, times=times, status=tuple(status),
-                           message=tuple(message), record_every=record_every, control_period=control_period,
-                           steps=n_ticks * substeps, wall_time=wall,
-                           controller_backend=tuple(c.backend for c in fast))
+    with SimulationBatch(scenarios, initial_states=initial, nthread=nthread, persistent=persistent) as sb:
+        stepped = sb.advance(duration, record_every=record_every, progress=progress)
+        last = sb.evaluate()
+        status = sb.status
+        table = np.concatenate([stepped, last[:, None]], axis=1)
+        if progress is not None and all(s == "completed" for s in status):
+            progress(duration, duration)
+        times = np.append(np.arange(n_ticks // record_every + 1) * record_every,
+                          [n_ticks] if n_ticks % record_every else []) * control_period
+        return BatchTrajectory(table=table, n_links=n_links, times=times, status=status, message=sb.message,
+                               record_every=record_every, control_period=control_period,
+                               steps=n_ticks * sb.substeps, wall_time=sb.wall_time,
+                               controller_backend=sb.controller_backend)
 
 
-def _faults(fast, codes, alive, stop, t, warning_counts) -> None:
-    """Stop the snakes whose controller reported a fault or divergence at t (as snake_mj.sim does)."""
+def _faults(fast, codes, alive, stop, t_of, warning_counts) -> None:
+    """Stop the snakes whose controller reported a fault or divergence at their instant ``t_of(i)`` (as
+    snake_mj.sim does)."""
     bad = alive & (codes != 0)
     for i in np.flatnonzero(bad):
         code = int(codes[i])
+        t = t_of(i)
         mask = np.zeros_like(alive)
         mask[i] = True
         if code in (1, 2):

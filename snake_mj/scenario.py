@@ -239,6 +239,22 @@ class Scenario:
         cm = start - np.array([self.initial_error_x, self.initial_error_y])
         return SnakeState.straight(self.n_links, cm=cm, heading=self.initial_heading)
 
+    def simulation(self, **kwargs):
+        """A ``snake_mj.Simulation`` of this scenario at its start: its robot, controller, timestep, control
+        period, integrator, friction and ``initial_state()``. kwargs go to ``Simulation`` (e.g.
+        ``controller_backend``, ``sample_every``, ``recorder``, ``initial``); the scenario's own settings
+        are changed on the scenario (``replace``), not here (TypeError)."""
+        from snake_mj.sim import Simulation
+
+        own = sorted(set(kwargs) & {"timestep", "control_period", "integrator", "friction"})
+        if own:
+            raise TypeError(f"simulation(): {', '.join(own)} belong to the scenario; use "
+                            f"scenario.replace({own[0]}=...).simulation()")
+        opts = dict(timestep=self.timestep, control_period=self.control_period, integrator=self.integrator,
+                    friction=self.friction, initial=self.initial_state())
+        opts.update(kwargs)
+        return Simulation(self.params(), self.make_controller(), **opts)
+
     def simulate(self, **kwargs):
         """Run this scenario (kwargs go to ``snake_mj.simulate``, e.g. recorder, progress)."""
         from snake_mj.sim import simulate
