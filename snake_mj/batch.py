@@ -42,7 +42,8 @@ from snake_mj.faults import ControllerFault
 from snake_mj.model import CONTROL_USERDATA, build_model
 from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Plant
-from snake_mj.sim import check_period, start_instant
+from snake_mj.instant import Instant
+from snake_mj.sim import _blank_controller_signals, _replace_part, check_period, start_instant
 from snake_mj.state import SnakeState, params_match_state
 
 __all__ = ["BatchTrajectory", "MAX_RECORD_BYTES", "SimulationBatch", "simulate_batch"]
@@ -331,7 +332,6 @@ class SimulationBatch:
         """Replace snake i's part of ``kind``, as ``Simulation.set_part`` (in place in its C form where the
         kernel is the same; checked before anything changes)."""
         i = self._index(i)
-        from snake_mj.sim import _replace_part
 
         def rebuild(old, kind, fresh):
             plant = self._plants[self._params[i]]
@@ -463,9 +463,6 @@ class SimulationBatch:
         ``snake_mj.instant.Instant`` (the heading law's inputs, e, theta~, theta_d, gamma, the state and the
         row the next ``advance`` keeps first). Nothing of the run changes. A stopped snake's Instant holds
         its state, its controller signals NaN and ``fault`` its status."""
-        from snake_mj.instant import Instant
-        from snake_mj.sim import _blank_controller_signals
-
         saved = [c.memory_state() for c in self._fast]
         ctrl, xfrc, warm = self._ctrl.copy(), self._xfrc.copy(), self._warm.copy()
         rows = np.full((self.n_snakes, self.width), np.nan)
@@ -493,7 +490,7 @@ class SimulationBatch:
                     _blank_controller_signals(row, n)
                 row[self._sig["t"][0]] = self._k[i] * dt
                 out.append(Instant.from_row(int(self._k[i]), dt, n, row,
-                                            None if fault else c.heading_inputs(), fault))
+                                            None if fault else c.feed_forward(), fault))
             return out
         finally:
             for c, m in zip(self._fast, saved):

@@ -42,6 +42,7 @@ from snake_mj.controllers.heading import HeadingContext
 from snake_mj.controllers.path_following import ControlInfo, GaitController, PathFollowingController, model_differs
 from snake_mj.controllers.pfl import PFLTerms
 from snake_mj import native, signals
+from snake_mj.model import CONTROL_USERDATA
 from snake_mj.state import head_offset_coefficients
 
 __all__ = ["CODE", "CODES", "CController", "KINDS", "NoCForm", "TICK", "compile_controller", "kernel_of",
@@ -52,6 +53,7 @@ _FORMAT = 2
 _HEADER = ("format n_links root_qx root_qy root_qyaw root_vx root_vy root_vyaw k_p k_d control_period "
            "path path_at path_n guidance guidance_at guidance_n guidance_mem heading heading_at heading_n "
            "heading_mem gait gait_at gait_n nominal_friction robot_at arrays_at mem_size size").split()
+_AT = {name: i for i, name in enumerate(_HEADER)}
 _NONE, _HOOK = -1, -2
 #: the stack's own memory before the parts' (the closest-point hint)
 _STACK_MEMORY = 2
@@ -156,6 +158,15 @@ def c_params(part, setup) -> list[float]:
     return _flat(part.values().values())
 
 
+def _magic(lib) -> float:
+    """SNAKE_USERDATA_MAGIC of the library (asked once)."""
+    global _MAGIC_VALUE
+    if _MAGIC_VALUE is None:
+        _MAGIC_VALUE = lib.snake_control_userdata_magic()
+    return _MAGIC_VALUE
+
+
+_MAGIC_VALUE = None
 _slot_lock = threading.Lock()
 _slots_in_use: set[int] = set()
 
@@ -283,6 +294,8 @@ class CController:
         for name, value in zip(("root_vx", "root_vy", "root_vyaw"), idx.root_dof):
             c[name] = value
         self.config = np.array([c[k] for k in _HEADER] + blocks, float)
+        self._config_at = self.config.ctypes.data
+        self._blocks = {kind: (int(c[f"{kind}_at"]), int(c[f"{kind}_n"])) for kind in KINDS}
         self.memory = np.zeros(mem)
         self._check(model)
 
@@ -474,43 +487,53 @@ class CController:
     def replace_part(self, kind: str, fresh: bool) -> bool:
         """Take over the controller's new part of ``kind`` in place, if it runs as the same kernel (or is
         called back in Python as before) and every kernel keeps the number of its parameters and of its
-        memory: the parameters of every kernel are rewritten in the configuration (a part's numbers may
-        depend on the others, through ``setup``), nothing is rebuilt. ``fresh``: the part's memory starts
-        from its initial state (a part of another class), else it is kept. Returns False, changing
-        nothing, when the C form must be rebuilt instead (``compile_controller`` and ``adopt_memory``);
-        ValueError, changing nothing, when the configuration refuses the new numbers."""
-        part = self.controller.parts[kind]
+        memory: the new part's parameters, and those of every kernel whose numbers derive from the others
+        (``c_params(setup)``), are rewritten in the configuration; nothing is rebuilt. ``fresh``: the
+        part's memory starts from its initial state (a part of another class), else it is kept. Returns
+        False, changing nothing, when the C form must be rebuilt instead (``compile_controller`` and
+        ``adopt_memory``); ValueError, changing nothing, when the configuration refuses the new numbers."""
+        parts = self.controller.parts
+        part = parts[kind]
         if part is None or (kernel_of(part) or "python") != self.plan[kind]:
             return False
-        period = float(self.config[_HEADER.index("control_period")])
-        setup = self.controller.setup(period, self.n_links, self._plant.params)
-        config = self.config.copy()
-        for k in KINDS:
-            if self._kernel_ids[k] < 0:
-                continue
-            at, count = (int(config[_HEADER.index(f"{k}_{x}")]) for x in ("at", "n"))
-            numbers = c_params(self.controller.parts[k], setup)
-            if len(numbers) != count:
+        ids = self._kernel_ids
+        todo = [k for k in KINDS if ids[k] >= 0 and (k == kind or getattr(parts[k], "c_params", None) is not None)]
+        setup = self.setup
+        if kind in ("path", "gait") or any(k != kind or getattr(part, "c_params", None) is not None for k in todo) \
+                or (fresh and self.plan[kind] == "python"):
+            period = float(self.config[_AT["control_period"]])
+            setup = self.controller.setup(period, self.n_links, self._plant.params)
+        numbers = {}
+        for k in todo:
+            values = c_params(parts[k], setup)
+            if len(values) != self._blocks[k][1]:
                 return False
-            config[at:at + count] = numbers
-            if k in ("guidance", "heading"):
-                arr = np.asarray(numbers, float)
-                need = self._lib.snake_kernel_memory(1 if k == "guidance" else 2, self._kernel_ids[k],
-                                                     arr.ctypes.data, arr.size)
-                if max(need, 0) != self._memory_size(k):
-                    return False
-        self._check_config(config)
+            numbers[k] = values
         fresh_memory = part.init(setup) if fresh and kind in ("guidance", "heading") and \
             self.plan[kind] == "python" else None
-        self.config[:] = config   # in place: the handle points at this buffer
+        config, old = self.config, self.config.copy()
+        lib = self._lib
+        for k, values in numbers.items():
+            at, count = self._blocks[k]
+            config[at:at + count] = values          # in place: the handle points at this buffer
+            if k in ("guidance", "heading"):
+                need = lib.snake_kernel_memory(1 if k == "guidance" else 2, ids[k], self._config_at + 8 * at, count)
+                if max(need, 0) != self._memory_size(k):
+                    config[:] = old
+                    return False
+        status = lib.snake_control_check(self._plant.model._address, self._config_at, config.size)
+        if status != 0:
+            config[:] = old
+            entry = _HEADER[status - 1] if status <= len(_HEADER) else f"entry {status - 1}"
+            raise ValueError(f"the native controller refuses its configuration at {entry!r}")
         self.setup = setup
         if fresh and kind in ("guidance", "heading"):
             if self.plan[kind] == "python":
                 self._part_memory[kind] = fresh_memory
             else:
                 initial = np.zeros_like(self.memory)
-                self._lib.snake_control_reset(self.config.ctypes.data, initial.ctypes.data)
-                at, size = int(self.config[_HEADER.index(f"{kind}_mem")]), self._memory_size(kind)
+                lib.snake_control_reset(self._config_at, initial.ctypes.data)
+                at, size = int(config[_AT[f"{kind}_mem"]]), self._memory_size(kind)
                 self.memory[at:at + size] = initial[at:at + size]
         if "python" in self.plan.values():
             self._make_hooks()    # the callbacks read the parts (and the gait) they were made with
@@ -530,7 +553,7 @@ class CController:
         import copy
 
         return {"memory": self.memory.copy(), "record": self.record.copy(),
-                "part_memory": copy.deepcopy(self._part_memory)}
+                "part_memory": {k: copy.deepcopy(v) for k, v in self._part_memory.items() if v is not None}}
 
     def set_memory_state(self, state: dict) -> None:
         """Continue from ``memory_state()`` (of a C form of the same configuration)."""
@@ -540,25 +563,30 @@ class CController:
             raise ValueError(f"memory of {state['memory'].size} numbers for a C form with {self.memory.size}")
         self.memory[:] = state["memory"]
         self.record[:] = state["record"]
-        self._part_memory.update(copy.deepcopy(state["part_memory"]))
+        for kind, value in state["part_memory"].items():
+            self._part_memory[kind] = copy.deepcopy(value)
         self.hook_error = None
+
+    def feed_forward(self) -> tuple:
+        """(theta_d', theta_d'', (S, S', S'')) the heading law received at the last evaluation (copies)."""
+        hin, w = self._hook_views[0], self._work
+        return (float(w[hin["theta_d_dot"]]), float(w[hin["theta_d_ddot"]]),
+                (hin["S"].copy(), hin["S_dot"].copy(), hin["S_ddot"].copy()))
 
     def heading_inputs(self) -> dict:
         """The inputs the heading law received at the last evaluation (``snake_mj.signals.HEADING_IN``
         names; numbers as floats, arrays as copies), read from the work buffer the C stack fills."""
-        hin, w = self._hook_views[0], self._work
-        return {k: (float(w[v]) if isinstance(v, int) else v.copy()) for k, v in hin.items()}
+        w = self._work
+        return {k: (float(w[v]) if isinstance(v, int) else v.copy()) for k, v in self._hook_views[0].items()}
 
     def _memory_size(self, kind: str) -> int:
-        order = [int(self.config[_HEADER.index(f"{k}_mem")]) for k in ("guidance", "heading")]
-        end = {"guidance": order[1], "heading": self.memory.size}
-        return end[kind] - int(self.config[_HEADER.index(f"{kind}_mem")])
+        start = int(self.config[_AT[f"{kind}_mem"]])
+        end = int(self.config[_AT["heading_mem"]]) if kind == "guidance" else self.memory.size
+        return end - start
 
     @property
     def runs_in_step(self) -> bool:
         """True if the model has the userdata that lets the controller run inside ``mj_step``."""
-        from snake_mj.model import CONTROL_USERDATA
-
         return self._plant.model.nuserdata >= CONTROL_USERDATA
 
     def attach(self) -> int:
@@ -576,7 +604,7 @@ class CController:
 
     def arm_values(self, control_period: float) -> tuple[float, float, float, float, float]:
         """The userdata entries (magic, slot, period, tick, code) that attach a data to this controller."""
-        return (self._lib.snake_control_userdata_magic(), float(self.attach()), control_period, -1.0, 0.0)
+        return (_magic(self._lib), float(self.attach()), control_period, -1.0, 0.0)
 
     @contextlib.contextmanager
     def in_step(self, control_period: float, userdata=None):
@@ -589,8 +617,6 @@ class CController:
         native friction callback installed (``snake_mj.native.native_friction``). The userdata is zeroed
         and the slot freed on exit.
         """
-        from snake_mj.model import CONTROL_USERDATA
-
         if not self.runs_in_step:
             raise ValueError(f"the model has {self._plant.model.nuserdata} userdata entries; running the "
                              f"controller inside mj_step needs {CONTROL_USERDATA} (snake_mj.model.build_spec)")
@@ -629,7 +655,9 @@ class CController:
             return float(r[o[name][0]])
 
         lo, hi = o["q_ref"]
-        return ControlInfo(q_ref=r[lo:hi].copy(), phi0=one("phi0"), theta_d=one("theta_d"),
-                           heading_error=one("heading_error"), cross_track=one("cross_track"),
-                           gamma=one("gamma"), sum_beta=one("sum_beta"), phi0_demanded=one("phi0_demanded"),
-                           gamma_closest=one("gamma_closest"))
+        info = object.__new__(ControlInfo)   # all fields, without the frozen __init__'s per-field setattr
+        info.__dict__.update(q_ref=r[lo:hi].copy(), phi0=one("phi0"), theta_d=one("theta_d"),
+                             heading_error=one("heading_error"), cross_track=one("cross_track"),
+                             gamma=one("gamma"), sum_beta=one("sum_beta"), phi0_demanded=one("phi0_demanded"),
+                             gamma_closest=one("gamma_closest"))
+        return info

@@ -12,6 +12,7 @@ bit for bit as the run it was taken from did.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -24,6 +25,11 @@ __all__ = ["Instant", "Snapshot"]
 #: the numbers of an Instant that a heading law receives (HeadingContext's names)
 CONTEXT_NUMBERS = ("t", "control_period", "theta_d", "theta_d_dot", "theta_d_ddot", "heading", "heading_rate",
                    "heading_error", "cross_track", "gamma_closest")
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(n_links: int) -> dict:
+    return signals.SIGNALS.offsets(n_links)
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,7 +83,7 @@ class Instant:
     def signal(self, name: str):
         """The value of signal ``name`` of ``snake_mj.signals.SIGNALS`` at this instant (a float or an
         array)."""
-        lo, hi = signals.SIGNALS.offsets(self.n_links)[name]
+        lo, hi = _offsets(self.n_links)[name]
         return float(self.row[lo]) if signals.SIGNALS[name].width == "1" else self.row[lo:hi]
 
     def as_dict(self) -> dict:
@@ -89,32 +95,40 @@ class Instant:
         return out
 
     @classmethod
-    def from_row(cls, k: int, control_period: float, n_links: int, row: np.ndarray, inputs: dict | None,
+    def from_row(cls, k: int, control_period: float, n_links: int, row: np.ndarray, inputs: tuple | None,
                  fault: str = "") -> Instant:
-        """From a signal row and, where the controller gave them, the heading law's inputs (the names of
-        ``snake_mj.signals.HEADING_IN``)."""
-        off = signals.SIGNALS.offsets(n_links)
-        nj = n_links - 1
-
-        def one(name):
-            return float(row[off[name][0]])
-
-        def many(name):
-            lo, hi = off[name]
-            return row[lo:hi].copy()
-
-        nan = np.full(nj, math.nan)
+        """From a signal row and, where the controller gave them, the heading law's feed-forward inputs
+        ``(theta_d_dot, theta_d_ddot, (S, S', S''))``."""
+        scalars, arrays = _layout(n_links)
+        row = row.copy()
+        row.setflags(write=False)            # the state arrays below are read-only views of it
+        fields = {name: float(row[i]) for name, i in scalars}
+        fields.update({name: row[lo:hi] for name, lo, hi in arrays})
         if inputs is not None:
-            extra = dict(theta_d_dot=inputs["theta_d_dot"], theta_d_ddot=inputs["theta_d_ddot"],
-                         gait=(inputs["S"], inputs["S_dot"], inputs["S_ddot"]))
+            gait = tuple(inputs[2])
+            for a in gait:
+                a.setflags(write=False)
+            fields.update(theta_d_dot=inputs[0], theta_d_ddot=inputs[1], gait=gait)
         else:
-            extra = dict(theta_d_dot=math.nan, theta_d_ddot=math.nan, gait=(nan, nan.copy(), nan.copy()))
-        return cls(k=k, t=k * control_period, control_period=control_period, theta_d=one("theta_d"),
-                   heading=one("heading"), heading_rate=one("heading_rate"),
-                   heading_error=one("heading_error"), cross_track=one("cross_track"),
-                   gamma_closest=one("gamma_closest"), gamma=one("gamma"), cm=many("cm"),
-                   cm_velocity=many("cm_velocity"), q=many("joint_angles"), q_dot=many("joint_rates"),
-                   row=row.copy(), n_links=n_links, fault=fault, **extra)
+            nan = np.full(n_links - 1, math.nan)
+            nan.setflags(write=False)
+            fields.update(theta_d_dot=math.nan, theta_d_ddot=math.nan, gait=(nan, nan, nan))
+        obj = object.__new__(cls)   # the frozen __init__ sets each field through object.__setattr__
+        obj.__dict__.update(fields, k=k, t=k * control_period, control_period=control_period, row=row,
+                            n_links=n_links, fault=fault)
+        return obj
+
+
+@functools.lru_cache(maxsize=64)
+def _layout(n_links: int) -> tuple:
+    """((field, column), ...) of the numbers and ((field, lo, hi), ...) of the arrays an Instant reads
+    from a signal row."""
+    off = _offsets(n_links)
+    scalars = tuple((name, off[name][0]) for name in ("theta_d", "heading", "heading_rate", "heading_error",
+                                                      "cross_track", "gamma_closest", "gamma"))
+    arrays = tuple((field, *off[name]) for field, name in (("cm", "cm"), ("cm_velocity", "cm_velocity"),
+                                                           ("q", "joint_angles"), ("q_dot", "joint_rates")))
+    return scalars, arrays
 
 
 @dataclass(frozen=True, eq=False)

@@ -57,6 +57,7 @@ import hashlib
 import importlib.machinery
 import importlib.metadata
 import os
+import weakref
 from pathlib import Path
 
 import mujoco
@@ -303,11 +304,18 @@ def check_model(model: mujoco.MjModel) -> None:
                          f"{_STATUS.get(status, f'status {status}')}")
     data = model.numeric(FRICTION_NUMERIC).data
     n, first = int(data[1]), int(data[2])
+    if _names_checked.get(model) == (n, first):   # a compiled model's body names do not change
+        return
     names = [model.body(first + k).name for k in range(n)]
     expected = [link_name(n - k) for k in range(n)]
     if names != expected:
         raise ValueError(f"the {FRICTION_NUMERIC!r} numeric says bodies {first}..{first + n - 1} are the "
                          f"links {expected}, but they are {names}")
+    _names_checked[model] = (n, first)
+
+
+#: model -> (N, first body) whose link names check_model has checked
+_names_checked: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def writer(model: mujoco.MjModel):
@@ -339,7 +347,8 @@ def _callback():
 def _is_ours(cb) -> bool:
     if cb is None or not isinstance(cb, ctypes._CFuncPtr):
         return False
-    return ctypes.cast(cb, ctypes.c_void_p).value == ctypes.cast(_callback(), ctypes.c_void_p).value
+    ours = _callback()
+    return cb is ours or ctypes.cast(cb, ctypes.c_void_p).value == ctypes.cast(ours, ctypes.c_void_p).value
 
 
 def is_active() -> bool:

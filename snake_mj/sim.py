@@ -64,7 +64,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from snake_mj import limits, native
+from snake_mj import ccontrol, limits, native
+from snake_mj.ccontrol import CODE, HOOK_FAILED, TICK
+from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.faults import ControllerFault
 from snake_mj.friction import stage_friction
 from snake_mj.instant import Instant, Snapshot
@@ -143,8 +145,6 @@ def _c_form(backend: str, controller, plant: Plant, friction: str):
         raise ParameterError("controller_backend", backend, f"one of {', '.join(CONTROLLER_BACKENDS)}")
     if backend == "python":
         return None
-    from snake_mj import ccontrol
-
     try:
         if friction == "actuators":
             raise ccontrol.NoCForm("the friction 'actuators' has no native friction for the C controller "
@@ -344,6 +344,7 @@ class Simulation:
                 self._fast.reset(self.control_period)
             self._k = k0
             self._table = SampleTable(self.params.n_links)
+            self._approved_rows = 0
             self._recorded = 0
             self._status, self._message, self._details = "completed", "", {}
             self._wall = 0.0
@@ -373,8 +374,6 @@ class Simulation:
     def _rebuild(self, old_fast, kind: str, fresh: bool):
         """A new C form of the controller after its part ``kind`` changed kernel; it continues from
         ``old_fast``."""
-        from snake_mj import ccontrol
-
         try:
             fast = ccontrol.compile_controller(self.controller, self.plant, strict=self._backend_name == "native")
         except ccontrol.NoCForm as why:
@@ -400,7 +399,10 @@ class Simulation:
                          "control period")
         limits.check_steps(duration, self.timestep)
         lo = self._table.rows
-        limits.check_sample_memory(lo + n // self.sample_every + 2, self.params.n_links, "duration", duration)
+        rows = lo + n // self.sample_every + 2
+        if rows > self._approved_rows:   # checked once for as many rows (it reads /proc/meminfo)
+            limits.check_sample_memory(rows, self.params.n_links, "duration", duration)
+            self._approved_rows = rows
         self._run(self._k + n, final=False)
         return self._trajectory(lo, self._table.rows)
 
@@ -489,6 +491,7 @@ class Simulation:
                 for row in snapshot.samples:
                     self._table.append()[:] = row
             self._recorded = self._table.rows
+            self._approved_rows = 0
             self._status, self._message = snapshot.status, snapshot.message
             self._details = copy.deepcopy(snapshot.details)
             self._finished = snapshot.finished
@@ -610,8 +613,6 @@ class Simulation:
                     break
 
     def _run_native(self, k_end: int, final: bool) -> None:
-        from snake_mj.ccontrol import CODE, HOOK_FAILED, TICK
-
         fast, plant = self._fast, self.plant
         m, d = plant.model, plant.data
         table = self._table
@@ -623,10 +624,8 @@ class Simulation:
         record = fast.record
         observe = self.recorder is not None or self.progress is not None
         every = self.sample_every
-        with contextlib.ExitStack() as stack:
-            stage = stack.enter_context(self._friction_context())
+        with self._friction_context() as stage, (fast.in_step(dt) if in_step else contextlib.nullcontext()) as ud:
             stage_errors = stage.errors if stage is not None else ()  # raised inside a step (signals)
-            ud = stack.enter_context(fast.in_step(dt)) if in_step else None
             for k in range(k0, last + 1):
                 t = k * dt
                 steps = steps_per
@@ -744,13 +743,11 @@ def _set_controller_memory(controller, memory: dict) -> None:
 
 def _observe_c(fast, k: int, dt: float, n: int) -> Instant:
     """The C form evaluated once at instant k on copies of its memory (restored after)."""
-    from snake_mj.ccontrol import HOOK_FAILED
-
     saved = fast.memory_state()
     try:
         code = fast(k * dt)
-        row = fast.record.copy()
-        row[fast._sig["t"][0]] = k * dt
+        row = fast.record              # restored with the memory below; Instant.from_row copies it
+        row[_T_COLUMN] = k * dt
         fault = ""
         if code == HOOK_FAILED:
             fault = f"a part in Python raised: {fast.take_hook_error()!r}"
@@ -758,7 +755,7 @@ def _observe_c(fast, k: int, dt: float, n: int) -> Instant:
             fault = fast.explain(code)
         if fault:
             _blank_controller_signals(row, n)
-        return Instant.from_row(k, dt, n, row, None if fault else fast.heading_inputs(), fault)
+        return Instant.from_row(k, dt, n, row, None if fault else fast.feed_forward(), fault)
     finally:
         fast.set_memory_state(saved)
 
@@ -805,8 +802,8 @@ def _observe_python(controller, plant: Plant, k: int, dt: float, n: int) -> Inst
     finally:
         controller.heading_law = law
     ctx = seen.get("ctx")
-    inputs = None if ctx is None or fault else dict(theta_d_dot=ctx.theta_d_dot, theta_d_ddot=ctx.theta_d_ddot,
-                                                    S=ctx.gait[0], S_dot=ctx.gait[1], S_ddot=ctx.gait[2])
+    inputs = None if ctx is None or fault else (float(ctx.theta_d_dot), float(ctx.theta_d_ddot),
+                                                tuple(np.array(a, dtype=float) for a in ctx.gait))
     return Instant.from_row(k, dt, n, row, inputs, fault)
 
 
@@ -817,6 +814,7 @@ def _blank_controller_signals(row: np.ndarray, n: int) -> None:
         row[lo:hi] = np.nan
 
 
+_T_COLUMN = SIGNALS.offsets(2)["t"][0]   # the first column, whatever N
 _PART_ATTRIBUTES = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait"}
 
 
@@ -865,8 +863,6 @@ _INFO_SIGNALS = ("q_ref", "phi0", "theta_d", "heading_error", "cross_track", "ga
 
 
 def _takes_robot(controller) -> bool:
-    from snake_mj.controllers.path_following import PathFollowingController
-
     return isinstance(controller, PathFollowingController)
 
 

@@ -10,6 +10,7 @@ class docstring, generated from it).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,6 +19,16 @@ from snake_mj import signals
 from snake_mj.state import link_positions
 
 __all__ = ["SampleTable", "Trajectory"]
+
+
+@functools.lru_cache(maxsize=64)
+def _width(n_links: int) -> int:
+    return signals.SIGNALS.size(n_links)
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(n_links: int) -> dict:
+    return signals.SIGNALS.offsets(n_links)
 
 
 class SampleTable:
@@ -92,8 +103,8 @@ class Trajectory:
 
     def __post_init__(self) -> None:
         table = np.asarray(self.table, dtype=float)
-        if table.ndim != 2 or table.shape[1] != signals.SIGNALS.size(self.n_links):
-            raise ValueError(f"table: expected shape (T, {signals.SIGNALS.size(self.n_links)}) for "
+        if table.ndim != 2 or table.shape[1] != _width(self.n_links):
+            raise ValueError(f"table: expected shape (T, {_width(self.n_links)}) for "
                              f"N = {self.n_links}, got {table.shape}")
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
@@ -107,7 +118,7 @@ class Trajectory:
 
     def signal(self, name: str) -> np.ndarray:
         """The column(s) of signal ``name`` (T,) or (T, width)."""
-        lo, hi = signals.SIGNALS.offsets(self.n_links)[name]
+        lo, hi = _offsets(self.n_links)[name]
         return self.table[:, lo] if signals.SIGNALS[name].width == "1" else self.table[:, lo:hi]
 
     def link_positions(self, half_length: float) -> np.ndarray:

@@ -11,7 +11,8 @@ from snake_mj.controllers.paths import Circle
 from snake_mj import ParameterError, SnakeState, native
 from snake_mj.scenario import Scenario
 
-pytestmark = pytest.mark.skipif(not native.available(), reason="the batch runs the controllers in C")
+pytestmark = pytest.mark.skipif(not native.available(),
+                                reason="needs the native library (the batch runs the controllers in C)")
 
 from snake_mj.batch import SimulationBatch  # noqa: E402
 
