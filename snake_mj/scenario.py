@@ -226,12 +226,11 @@ class Scenario:
     def path_polyline(self, n: int = 2000) -> np.ndarray:
         """(n, 2) points of the path covering the start and what the snake can reach in ``duration``
         (about 0.2 m/s), for drawing (the recording's path, figures)."""
+        from snake_mj.saving import path_polyline
+
         path = self.path
-        start = path.project(np.asarray(path.point(0.0)) - [self.initial_error_x, self.initial_error_y])
-        reach = 0.2 * self.duration + 5.0
-        g0 = min(start, 0.0) - 5.0 / path.arc_speed(0.0)
-        g1 = path.lookahead(max(start, 0.0), reach)
-        return path.polyline(g0, g1, n)
+        return path_polyline(path, np.asarray(path.point(0.0)) - [self.initial_error_x, self.initial_error_y],
+                             self.duration, n)
 
     def initial_state(self) -> SnakeState:
         """Straight and at rest, with p(0) = p_d(0) - (p~_x(0), p~_y(0))."""
@@ -255,9 +254,23 @@ class Scenario:
         opts.update(kwargs)
         return Simulation(self.params(), self.make_controller(), **opts)
 
-    def simulate(self, **kwargs):
-        """Run this scenario (kwargs go to ``snake_mj.simulate``, e.g. recorder, progress)."""
+    def simulate(self, save=None, **kwargs):
+        """Run this scenario (kwargs go to ``snake_mj.simulate``, e.g. recorder, progress, sample_every).
+        ``save``: a path; the run is also written there as a ``.rrd`` recording, as the command line writes
+        it (``snake_mj.recording.Recorder.for_scenario``: the scenario's parameters, the log, the status;
+        ``snake_mj.saving``), replacing a file there; not together with ``recorder``."""
         from snake_mj.sim import simulate
+
+        if save is not None:
+            if kwargs.get("recorder") is not None:
+                raise TypeError("Scenario.simulate: give save= or recorder=, not both")
+            from pathlib import PurePath
+
+            from snake_mj.recording import Recorder
+            from snake_mj.saving import recorded_run
+
+            rec = Recorder.for_scenario(self, save=save, geometry_every=4, recording_name=PurePath(save).stem)
+            return recorded_run(rec, lambda r: self.simulate(**kwargs, recorder=r))
 
         return simulate(self.params(), self.make_controller(), self.duration, self.initial_state(),
                         self.timestep, control_period=self.control_period,

@@ -874,14 +874,29 @@ def _warned(d: mujoco.MjData) -> str:
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
              friction: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-             model: mujoco.MjModel | None = None, controller_backend: str = "auto") -> Trajectory:
+             model: mujoco.MjModel | None = None, controller_backend: str = "auto", save=None) -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds: ``Simulation(...)``, then
     ``advance(duration)`` and ``finish()``. The arguments are those of ``Simulation``; ``duration`` [s] is a
-    whole number of control periods.
+    whole number of control periods. ``save``: a path; the run is also written there as a ``.rrd``
+    recording (``snake_mj.saving``: the CLI's recorder, with the parameters, the log and the status; every
+    ``sample_every``-th control instant), replacing a file there; not together with ``recorder``.
 
     Returns:
         A ``Trajectory``; check ``status`` for runs that stopped early.
     """
+    if save is not None:
+        if recorder is not None:
+            raise TypeError("simulate: give save= or recorder=, not both")
+        from snake_mj.saving import recorded_run, simulation_recorder
+
+        duration = check_positive("duration", duration)
+        rec = simulation_recorder(params, controller, save, duration, timestep, control_period, initial,
+                                  integrator=integrator, friction=friction, controller_backend=controller_backend,
+                                  sample_every=sample_every)
+        return recorded_run(rec, lambda r: simulate(
+            params, controller, duration, initial, timestep, control_period=control_period, integrator=integrator,
+            friction=friction, recorder=r, sample_every=sample_every, progress=progress, model=model,
+            controller_backend=controller_backend))
     sim = Simulation(params, controller, timestep=timestep, control_period=control_period,
                      integrator=integrator, friction=friction, controller_backend=controller_backend,
                      recorder=recorder, sample_every=sample_every, progress=progress, model=model,

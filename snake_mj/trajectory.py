@@ -125,6 +125,58 @@ class Trajectory:
         """Link CM positions (T, N, 2) (eqs. 3, 6)."""
         return link_positions(self.cm, self.link_angles, half_length)
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """The samples as flat named columns (T,) each: a signal of one column by its name (``t``,
+        ``heading``, ...), a planar vector as ``<name>_x``, ``<name>_y`` (``cm_x``), one per joint or link as
+        ``<name>_<i>`` with i from 1 (``joint_angles_1`` is q_1)."""
+        out = {}
+        for s in signals.SIGNALS:
+            values = self.signal(s.name)
+            if values.ndim == 1:
+                out[s.name] = values
+            else:
+                names = ("x", "y") if s.width == "2" else range(1, values.shape[1] + 1)
+                for i, label in enumerate(names):
+                    out[f"{s.name}_{label}"] = values[:, i]
+        return out
+
+    def to_arrow(self):
+        """The samples as a ``pyarrow.Table``: one float64 column per signal, named as the attribute, a
+        fixed-size list per sample for the signals of several columns (``cm``: 2, ``joint_angles``: N-1);
+        each field's metadata holds its ``unit`` and ``doc``, the schema's the run's ``status``,
+        ``message``, ``n_links`` and ``controller_backend``."""
+        import pyarrow as pa
+
+        arrays, fields = [], []
+        for s in signals.SIGNALS:
+            values = np.ascontiguousarray(self.signal(s.name), dtype=np.float64)
+            meta = {"unit": s.unit, "doc": s.doc + (f" ({s.eq})" if s.eq else "")}
+            if values.ndim == 1:
+                array = pa.array(values, type=pa.float64())
+            else:
+                array = pa.FixedSizeListArray.from_arrays(pa.array(values.ravel(), type=pa.float64()),
+                                                          values.shape[1])
+            arrays.append(array)
+            fields.append(pa.field(s.name, array.type, metadata=meta))
+        schema = pa.schema(fields, metadata={"status": self.status, "message": self.message,
+                                             "n_links": str(self.n_links),
+                                             "controller_backend": self.controller_backend})
+        return pa.Table.from_arrays(arrays, schema=schema)
+
+    def to_pandas(self):
+        """The samples as a ``pandas.DataFrame`` of the flat ``columns()`` (``cm_x``, ``joint_angles_1``,
+        ...), indexed by nothing but the row; ``attrs`` holds the run's status, message, N and backend.
+        pandas is not a dependency of snake-mj: ImportError naming it when it is not installed."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Trajectory.to_pandas() needs pandas, which snake-mj does not install: "
+                              "pip install pandas (or use to_arrow())") from None
+        frame = pd.DataFrame(self.columns())
+        frame.attrs.update(status=self.status, message=self.message, n_links=self.n_links,
+                           controller_backend=self.controller_backend)
+        return frame
+
 
 def _accessor(name: str):
     def get(self):
