@@ -101,13 +101,42 @@ def test_to_pandas_without_pandas_names_it(monkeypatch):
         traj.to_pandas()
 
 
-def test_to_pandas():
-    pd = pytest.importorskip("pandas")
+class _FakeFrame:
+    """What to_pandas needs of pandas.DataFrame, for a machine without pandas (it is not a dependency)."""
+
+    def __init__(self, columns):
+        self.columns = dict(columns)
+        self.attrs = {}
+
+    def __len__(self):
+        return len(next(iter(self.columns.values())))
+
+    def __getitem__(self, name):
+        class Column:
+            def __init__(self, values):
+                self.values = values
+
+            def to_numpy(self):
+                return np.asarray(self.values)
+        return Column(self.columns[name])
+
+
+def test_to_pandas(monkeypatch):
+    """With pandas if it is installed (tested with 2.3.3), else with a stand-in module: no skip."""
+    try:
+        import pandas as pd
+        frame_type = pd.DataFrame
+    except ImportError:
+        import types
+
+        monkeypatch.setitem(sys.modules, "pandas", types.SimpleNamespace(DataFrame=_FakeFrame))
+        frame_type = _FakeFrame
     traj = Scenario(duration=0.02).simulate()
     frame = traj.to_pandas()
-    assert isinstance(frame, pd.DataFrame) and len(frame) == len(traj)
+    assert isinstance(frame, frame_type) and len(frame) == len(traj)
     np.testing.assert_array_equal(frame["cm_x"].to_numpy(), traj.cm[:, 0])
-    assert frame.attrs["status"] == "completed"
+    np.testing.assert_array_equal(frame["joint_angles_2"].to_numpy(), traj.joint_angles[:, 1])
+    assert frame.attrs["status"] == "completed" and frame.attrs["n_links"] == 4
 
 
 def test_the_recording_logs_the_start_the_warnings_and_the_end(tmp_path):
