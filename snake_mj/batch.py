@@ -28,6 +28,7 @@ compiled model, ``Batch.set_models``). The native library is needed (``snake_mj.
 from __future__ import annotations
 
 import contextlib
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ from snake_mj.model import CONTROL_USERDATA, build_model
 from snake_mj.params import ParameterError, SnakeParams, check_int, check_positive
 from snake_mj.plant import Plant
 from snake_mj.instant import Instant
-from snake_mj.sim import _blank_controller_signals, _replace_part, check_period, start_instant
+from snake_mj.sim import _blank_controller_signals, _Exclusive, _replace_part, check_period, start_instant
 from snake_mj.state import SnakeState, params_match_state
 
 __all__ = ["BatchTrajectory", "MAX_RECORD_BYTES", "SimulationBatch", "simulate_batch"]
@@ -226,6 +227,7 @@ class SimulationBatch:
         self._status = ["completed"] * self.n_snakes
         self._message = [""] * self.n_snakes
         self.wall_time = 0.0
+        self._lock = threading.Lock()
         b.reset(stage=_STAGE_NONE)
         for i in range(self.n_snakes):
             self._start(i, self._initial[i], 0)
@@ -305,6 +307,11 @@ class SimulationBatch:
         (same N, timestep, control period and integrator as the batch; its physical parameters and parts
         may differ, e.g. a randomised friction); its ``initial_state()`` is then the default state.
         ParameterError, changing nothing, for bad values."""
+        with _Exclusive(self._lock, "reset", "SimulationBatch"):
+            return self._reset(i, state, t0=t0, phase=phase, scenario=scenario)
+
+    def _reset(self, i: int, state: SnakeState | None = None, *, t0: float = 0.0, phase: float | None = None,
+              scenario=None) -> None:
         i = self._index(i)
         if scenario is not None:
             if not _is_run(scenario):
@@ -331,6 +338,10 @@ class SimulationBatch:
     def set_part(self, i: int, kind: str, part) -> None:
         """Replace snake i's part of ``kind``, as ``Simulation.set_part`` (in place in its C form where the
         kernel is the same; checked before anything changes)."""
+        with _Exclusive(self._lock, "set_part", "SimulationBatch"):
+            return self._set_part(i, kind, part)
+
+    def _set_part(self, i: int, kind: str, part) -> None:
         i = self._index(i)
 
         def rebuild(old, kind, fresh):
@@ -404,6 +415,10 @@ class SimulationBatch:
         control periods), as ``Simulation.advance`` returns them; ``record_every=0``: keep none and return
         None (the cheapest). ``progress``: optional ``(t, duration)``, about every 1 %.
         """
+        with _Exclusive(self._lock, "advance", "SimulationBatch"):
+            return self._advance(duration, record_every=record_every, progress=progress)
+
+    def _advance(self, duration: float, *, record_every: int = 1, progress=None) -> np.ndarray | None:
         n = check_period(check_positive("duration", duration), self.control_period, "duration", "control period")
         record_every = check_int("record_every", record_every, 0)
         rows = -(-n // record_every) if record_every else 0
@@ -446,6 +461,10 @@ class SimulationBatch:
         the rows (B, width) (NaN for stopped snakes; a snake that faults here stops). This is
         ``Simulation.finish``'s last row; ``simulate_batch`` ends with it. Unlike ``observe`` the
         controllers' memories move on (as after a control instant)."""
+        with _Exclusive(self._lock, "evaluate", "SimulationBatch"):
+            return self._evaluate_now()
+
+    def _evaluate_now(self) -> np.ndarray:
         out = np.full((self.n_snakes, self.width), np.nan)
         dt = self.control_period
         started = time.perf_counter()
@@ -463,6 +482,10 @@ class SimulationBatch:
         ``snake_mj.instant.Instant`` (the heading law's inputs, e, theta~, theta_d, gamma, the state and the
         row the next ``advance`` keeps first). Nothing of the run changes. A stopped snake's Instant holds
         its state, its controller signals NaN and ``fault`` its status."""
+        with _Exclusive(self._lock, "observe", "SimulationBatch"):
+            return self._observe()
+
+    def _observe(self) -> list:
         saved = [c.memory_state() for c in self._fast]
         ctrl, xfrc, warm = self._ctrl.copy(), self._xfrc.copy(), self._warm.copy()
         rows = np.full((self.n_snakes, self.width), np.nan)

@@ -200,6 +200,23 @@ def _check_model(model: mujoco.MjModel, params: SnakeParams, timestep: float, in
                                  "a model built for these params")
 
 
+class _Exclusive:
+    """``with``: take ``lock`` without waiting, or RuntimeError naming the call ``owner.what``."""
+
+    __slots__ = ("lock", "what", "owner")
+
+    def __init__(self, lock: threading.Lock, what: str, owner: str = "Simulation"):
+        self.lock, self.what, self.owner = lock, what, owner
+
+    def __enter__(self) -> None:
+        if not self.lock.acquire(blocking=False):
+            raise RuntimeError(f"{self.owner}.{self.what}: this {self.owner} is in use by another call "
+                               f"(another thread); a {self.owner} is not thread-safe: use one per thread")
+
+    def __exit__(self, *exc) -> None:
+        self.lock.release()
+
+
 class Simulation:
     """The one simulation loop, kept alive between calls; see the module docstring.
 
@@ -256,17 +273,10 @@ class Simulation:
         self._lock = threading.Lock()
         self.reset(initial)
 
-    @contextlib.contextmanager
-    def _exclusive(self, what: str):
+    def _exclusive(self, what: str) -> _Exclusive:
         """One call at a time: a second thread that calls in while another call runs gets a RuntimeError at
         once, and the running call continues untouched."""
-        if not self._lock.acquire(blocking=False):
-            raise RuntimeError(f"Simulation.{what}: this Simulation is in use by another call (another "
-                               "thread); a Simulation is not thread-safe: use one per thread")
-        try:
-            yield
-        finally:
-            self._lock.release()
+        return _Exclusive(self._lock, what)
 
     # -- state ---------------------------------------------------------------------------------------
     @property

@@ -2,11 +2,12 @@
 each equal bit for bit to its own Simulation."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from snake_mj.controllers import ConstantOffset, SaturatedHeadingPD
+from snake_mj.controllers import ConstantOffset, HeadingLaw, Offset, SaturatedHeadingPD, param
 from snake_mj.controllers.paths import Circle
 from snake_mj import ParameterError, SnakeState, native
 from snake_mj.scenario import Scenario
@@ -106,3 +107,67 @@ def test_bad_per_snake_calls_are_refused():
         batch.advance(0.0015)
     with pytest.raises(ParameterError):
         batch.reset(0, t0=0.0005)
+
+
+@dataclass(frozen=True)
+class _Half(HeadingLaw):
+    """phi0 = -k theta~: a part without a C kernel (called back in Python from the batch's threads)."""
+
+    name = "half_stepping_batch_test"
+    k: float = param(0.3, "rad/rad", gt=0.0)
+
+    def __call__(self, ctx, mem=None):
+        return Offset(-self.k * ctx.heading_error)
+
+
+def test_parts_in_python_observe_and_step_as_in_their_own_simulations():
+    scenarios = [Scenario(heading=_Half(k=k), initial_error_x=1.0 + k) for k in (0.2, 0.5)]
+    batch, sims = SimulationBatch(scenarios, nthread=2), [s.simulation() for s in scenarios]
+    assert batch.controller_backend == ("mixed", "mixed")
+    for _ in range(3):
+        for mine, own in zip(batch.observe(), sims):
+            _assert_instant_equal(mine, own.observe())
+        rows = batch.advance(0.02)
+        for i, sim in enumerate(sims):
+            np.testing.assert_array_equal(rows[i], sim.advance(0.02).table)
+        batch.set_part(0, "heading", _Half(k=0.9))       # in place: the callback reads the new part
+        sims[0].set_part("heading", _Half(k=0.9))
+
+
+_GATE: dict = {}
+
+
+@dataclass(frozen=True)
+class _Waiting(HeadingLaw):
+    """phi0 = 0, but the first call waits until the test lets it go (called back in Python)."""
+
+    name = "waiting_stepping_batch_test"
+
+    def __call__(self, ctx, mem=None):
+        if not _GATE["entered"].is_set():
+            _GATE["entered"].set()
+            assert _GATE["release"].wait(60)
+        return Offset(0.0)
+
+
+def test_a_second_thread_is_refused_at_once_by_the_batch():
+    import threading
+
+    _GATE.update(entered=threading.Event(), release=threading.Event())
+    batch = SimulationBatch([Scenario(heading=_Waiting()), Scenario()], nthread=1)
+    twin = SimulationBatch([Scenario(heading=_Waiting()), Scenario()], nthread=1)
+    out = {}
+    first = threading.Thread(target=lambda: out.update(rows=batch.advance(0.02)))
+    first.start()
+    assert _GATE["entered"].wait(60)
+    errors = []
+    for call in (lambda: batch.advance(0.01), batch.observe, batch.evaluate, lambda: batch.reset(1),
+                 lambda: batch.set_part(1, "heading", ConstantOffset())):
+        try:
+            call()
+        except RuntimeError as exc:
+            errors.append(str(exc))
+    _GATE["release"].set()
+    first.join(60)
+    assert len(errors) == 5 and all("in use by another call" in e for e in errors)
+    np.testing.assert_array_equal(out["rows"], twin.advance(0.02))
