@@ -14,6 +14,13 @@ run's last row. Splitting a run into several ``advance`` calls gives the same sa
 bit; between calls a part may be replaced (``set_part``), e.g. a new offset or gait parameter every 50 ms,
 and takes effect from the next control instant.
 
+Between calls the object answers without stepping: ``observe()`` gives the current instant's signals as
+the controller sees them (an ``snake_mj.instant.Instant``: e, theta~, theta_d, gamma, the state and the
+rest of the heading law's inputs); ``reset(state, t0=... or phase=...)`` starts at a time or a gait phase;
+``snapshot()`` / ``restore()`` (and pickling, which is a snapshot with the settings) continue bit for bit.
+One call at a time: a second thread calling in meanwhile gets a RuntimeError at once. ``model`` and
+``data`` are MuJoCo's (see their docstrings for what may be changed).
+
 Friction (eqs. 10-16) is written into ``xfrc_applied`` at every integrator stage (4 per RK4 step), so the
 integrator keeps its order. ``friction=`` chooses how:
 
@@ -455,17 +462,20 @@ class Simulation:
         Snapshot``): time, MuJoCo's state, the controller's memories, the C form's memory and the parts;
         with ``samples``, also the samples kept so far. ``restore`` continues from it bit for bit."""
         with self._exclusive("snapshot"):
-            m, d = self.plant.model, self.plant.data
-            state = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
-            mujoco.mj_getState(m, d, state, _STATE_SPEC)
-            warnings = np.array([[d.warning[w].lastinfo, d.warning[w].number] for w in range(len(d.warning))])
-            parts = getattr(self.controller, "parts", None)
-            return Snapshot(k=self._k, t=self.t, setup=self._setup_key(), mj_state=state, mj_spec=_STATE_SPEC,
-                            warnings=warnings, parts=dict(parts) if parts is not None else None,
-                            controller_memory=_controller_memory(self.controller),
-                            c_memory=self._fast.memory_state() if self._fast is not None else None,
-                            status=self._status, message=self._message, details=copy.deepcopy(self._details),
-                            finished=self._finished, samples=self._table.array() if samples else None)
+            return self._snapshot(samples)
+
+    def _snapshot(self, samples: bool) -> Snapshot:
+        m, d = self.plant.model, self.plant.data
+        state = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
+        mujoco.mj_getState(m, d, state, _STATE_SPEC)
+        warnings = np.array([[d.warning[w].lastinfo, d.warning[w].number] for w in range(len(d.warning))])
+        parts = getattr(self.controller, "parts", None)
+        return Snapshot(k=self._k, t=self.t, setup=self._setup_key(), mj_state=state, mj_spec=_STATE_SPEC,
+                        warnings=warnings, parts=dict(parts) if parts is not None else None,
+                        controller_memory=_controller_memory(self.controller),
+                        c_memory=self._fast.memory_state() if self._fast is not None else None,
+                        status=self._status, message=self._message, details=copy.deepcopy(self._details),
+                        finished=self._finished, samples=self._table.array() if samples else None)
 
     def restore(self, snapshot: Snapshot) -> None:
         """Continue from ``snapshot`` (of this simulation, or of one with the same setup): the state, the
@@ -505,6 +515,26 @@ class Simulation:
             self._status, self._message = snapshot.status, snapshot.message
             self._details = copy.deepcopy(snapshot.details)
             self._finished = snapshot.finished
+
+    def __getstate__(self) -> dict:
+        """Pickling: the settings, the model, the controller and a ``snapshot()`` (samples included); the
+        copy continues bit for bit as this one would. TypeError with a recorder or a progress callback
+        attached (they write to this process)."""
+        if self.recorder is not None or self.progress is not None:
+            raise TypeError("a Simulation with a recorder or a progress callback cannot be pickled; pickle "
+                            "one without them (or its snapshot())")
+        with self._exclusive("__getstate__"):
+            integrator = next(k for k, v in INTEGRATORS.items() if v == self.plant.model.opt.integrator)
+            return dict(params=self.params, controller=self.controller, timestep=self.timestep,
+                        control_period=self.control_period, integrator=integrator, friction=self.friction,
+                        controller_backend=self._backend_name, sample_every=self.sample_every,
+                        model=self.plant.model, snapshot=self._snapshot(True))
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        snapshot = state.pop("snapshot")
+        self.__init__(**state)
+        self.restore(snapshot)
 
     def _setup_key(self) -> tuple:
         return (self.params, self.timestep, self.control_period, mujoco.mjtIntegrator(

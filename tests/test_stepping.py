@@ -276,3 +276,17 @@ def test_a_second_thread_is_refused_at_once_and_the_first_run_is_intact():
     assert len(errors) == 6 and all("in use by another call" in e for e in errors)
     traj = sim.finish()
     np.testing.assert_array_equal(traj.table, simulate(SnakeParams(), ctrl, 0.1, START).table)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_pickled_simulation_continues_bit_for_bit(backend):
+    sim = Simulation(SnakeParams(), _stateful("ilos+cascaded"), initial=START, controller_backend=backend,
+                     sample_every=3)
+    sim.advance(0.2)
+    copy_ = pickle.loads(pickle.dumps(sim))
+    assert copy_.k == sim.k and copy_.controller_backend == sim.controller_backend
+    sim.advance(0.2)
+    copy_.advance(0.2)
+    np.testing.assert_array_equal(copy_.finish().table, sim.finish().table)
+    with pytest.raises(TypeError, match="recorder or a progress"):
+        pickle.dumps(Simulation(SnakeParams(), _pd(), progress=lambda t, end: None))
