@@ -290,3 +290,22 @@ def test_a_pickled_simulation_continues_bit_for_bit(backend):
     np.testing.assert_array_equal(copy_.finish().table, sim.finish().table)
     with pytest.raises(TypeError, match="recorder or a progress"):
         pickle.dumps(Simulation(SnakeParams(), _pd(), progress=lambda t, end: None))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_set_part_equals_a_fresh_simulation_with_the_new_part_from_that_instant(backend):
+    import dataclasses
+
+    new = SaturatedHeadingPD(k_p=1.4, k_d=0.3, phi0_max=0.5)
+    sim = Simulation(SnakeParams(), _pd(k_d=0.2), initial=START, controller_backend=backend, sample_every=4)
+    sim.advance(0.2)
+    at = sim.snapshot(samples=False)
+    sim.set_part("heading", new)
+    sim.advance(0.2)
+    # a Simulation built with the new part, started from that instant's state and memories
+    fresh = Simulation(SnakeParams(), _pd(k_p=1.4, k_d=0.3, phi0_max=0.5), controller_backend=backend,
+                       sample_every=4)
+    fresh.restore(dataclasses.replace(at, parts={**at.parts, "heading": fresh.controller.heading_law}))
+    fresh.advance(0.2)
+    np.testing.assert_array_equal(fresh.trajectory.table, sim.trajectory.table[-len(fresh.trajectory):])
+    assert len(fresh.trajectory) == 50
