@@ -54,7 +54,10 @@ from dataclasses import dataclass
 from .guidance import Guidance, GuidanceContext, GuidanceOut
 from .parts import param, register
 
-__all__ = ["IntegralLOS", "PathTangentialLOS", "tangent_feedforward"]
+__all__ = ["IntegralLOS", "PathTangentialLOS", "RATE_TIME_CONSTANT", "filtered_rate", "tangent_feedforward"]
+
+#: default time constant T_r [s] of the first-order low-pass on the fed-forward rate (module docstring)
+RATE_TIME_CONSTANT = 1.0
 
 
 def tangent_feedforward(ctx: GuidanceContext) -> tuple[float, float]:
@@ -71,6 +74,18 @@ def tangent_feedforward(ctx: GuidanceContext) -> tuple[float, float]:
     return chi_p, rate
 
 
+def filtered_rate(mem: list, at: int, rate: float, time_constant: float, period: float) -> float:
+    """The first-order low-pass T_r r_f' + r_f = r of the fed-forward rate, one control period h on:
+    r_f[k] = a r_f[k-1] + (1 - a) r[k], a = exp(-h / T_r) (a = 0, no filter, for T_r = 0), started at
+    r_f[0] = r[0]; ``mem[at]`` holds r_f, ``mem[at + 1]`` the flag that it has started. Returns r_f[k]."""
+    if mem[at + 1] == 0.0:
+        mem[at], mem[at + 1] = rate, 1.0
+    else:
+        a = math.exp(-period / time_constant) if time_constant > 0.0 else 0.0
+        mem[at] = a * mem[at] + (1.0 - a) * rate
+    return mem[at]
+
+
 @register
 @dataclass(frozen=True)
 class PathTangentialLOS(Guidance):
@@ -80,12 +95,19 @@ class PathTangentialLOS(Guidance):
 
     distance: float = param(0.25, "m", "look-ahead distance Delta", gt=0.0, eq="Breivik & Fossen 2004")
     feedforward: bool = param(True, "-", "give theta_d' = kappa s' (the path's turn) to the heading law")
+    rate_time_constant: float = param(RATE_TIME_CONSTANT, "s", "time constant T_r of the low-pass on the "
+                                      "fed-forward theta_d' (0: none)", ge=0.0)
 
     name = "los"
     c_kernel = "los"
 
-    def __call__(self, ctx: GuidanceContext, mem=None) -> GuidanceOut:
+    def init(self, setup) -> list:
+        """[r_f, started] of the rate's low-pass = [0, 0]."""
+        return [0.0, 0.0]
+
+    def __call__(self, ctx: GuidanceContext, mem: list) -> GuidanceOut:
         chi_p, rate = tangent_feedforward(ctx)
+        rate = filtered_rate(mem, 0, rate, self.rate_time_constant, ctx.control_period)
         theta_d = chi_p - math.atan(ctx.cross_track / self.distance)
         return GuidanceOut(theta_d=theta_d, gamma=ctx.gamma_closest,
                            theta_d_dot=rate if self.feedforward else math.nan)
@@ -101,16 +123,19 @@ class IntegralLOS(Guidance):
     distance: float = param(0.25, "m", "look-ahead distance Delta", gt=0.0, eq="Børhaug et al. 2008")
     sigma: float = param(0.02, "m/s", "integral gain (kappa of ILOSpsi.m)", gt=0.0, eq="Børhaug et al. 2008")
     feedforward: bool = param(False, "-", "give theta_d' = kappa s' (the path's turn) to the heading law")
+    rate_time_constant: float = param(RATE_TIME_CONSTANT, "s", "time constant T_r of the low-pass on the "
+                                      "fed-forward theta_d' (0: none)", ge=0.0)
 
     name = "ilos"
     c_kernel = "ilos"
 
     def init(self, setup) -> list:
-        """[e_int] = [0]."""
-        return [0.0]
+        """[e_int, r_f, started] = [0, 0, 0] (the integral, the rate's low-pass)."""
+        return [0.0, 0.0, 0.0]
 
     def __call__(self, ctx: GuidanceContext, mem: list) -> GuidanceOut:
         chi_p, rate = tangent_feedforward(ctx)
+        rate = filtered_rate(mem, 1, rate, self.rate_time_constant, ctx.control_period)
         e, delta = ctx.cross_track, self.distance
         z = e + self.sigma * mem[0]
         theta_d = chi_p - math.atan(z / delta)

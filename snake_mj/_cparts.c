@@ -613,37 +613,60 @@ static int tangent_feedforward(const snake_path* path, const double* in, double*
   return 0;
 }
 
-// los: theta_d = chi_p - atan(e / Delta); params (distance, feedforward)
+// the first-order low-pass T_r r_f' + r_f = r of the fed-forward rate (controllers/los.py filtered_rate):
+// r_f[k] = a r_f[k-1] + (1 - a) r[k], a = exp(-h / T_r) (0 for T_r = 0), r_f[0] = r[0];
+// mem[0] = r_f, mem[1] = started
+static double filtered_rate(double* mem, double rate, double time_constant, double period) {
+  if (mem[1] == 0.0) {
+    mem[0] = rate;
+    mem[1] = 1.0;
+  } else {
+    const double a = time_constant > 0.0 ? exp(-period / time_constant) : 0.0;
+    mem[0] = a * mem[0] + (1.0 - a) * rate;
+  }
+  return mem[0];
+}
+
+// los: theta_d = chi_p - atan(e / Delta); params (distance, feedforward, rate_time_constant);
+// mem (r_f, started)
 static int los_check(const double* p, int np) {
-  if (np != 2) return 1;
+  if (np != 3) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   if (!(p[0] > 0)) return 1;
-  return p[1] == 0 || p[1] == 1 ? 0 : 2;
+  if (!(p[1] == 0 || p[1] == 1)) return 2;
+  return p[2] >= 0 ? 0 : 3;
+}
+static int los_memory(const double* p, int np) {
+  (void)p, (void)np;
+  return 2;
 }
 static int los_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
                     double* out) {
-  (void)np, (void)mem;
+  (void)np;
   double chi_p, rate;
   int code = tangent_feedforward(path, in, &chi_p, &rate);
   if (code) return code;
+  rate = filtered_rate(mem, rate, p[2], in[GIN_CONTROL_PERIOD_AT]);
   return guidance_out(out, chi_p - atan(in[GIN_CROSS_TRACK_AT] / p[0]), in[GIN_GAMMA_CLOSEST_AT],
                       p[1] != 0 ? rate : NAN);
 }
 
 // ilos: theta_d = chi_p - atan((e + sigma e_int) / Delta),
-// e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2); params (distance, sigma, feedforward); mem (e_int)
+// e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2); params (distance, sigma, feedforward,
+// rate_time_constant); mem (e_int, r_f, started)
 static int ilos_check(const double* p, int np) {
-  if (np != 3) return 1;
+  if (np != 4) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   if (!(p[0] > 0)) return 1;
   if (!(p[1] > 0)) return 2;
-  return p[2] == 0 || p[2] == 1 ? 0 : 3;
+  if (!(p[2] == 0 || p[2] == 1)) return 3;
+  return p[3] >= 0 ? 0 : 4;
 }
 static int ilos_memory(const double* p, int np) {
   (void)p, (void)np;
-  return 1;
+  return 3;
 }
 static int ilos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
                      double* out) {
@@ -651,6 +674,7 @@ static int ilos_eval(const double* p, int np, double* mem, const snake_path* pat
   double chi_p, rate;
   int code = tangent_feedforward(path, in, &chi_p, &rate);
   if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
   const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
   const double z = e + p[1] * mem[0];
   mem[0] += in[GIN_CONTROL_PERIOD_AT] * delta * e / (delta * delta + z * z);
@@ -830,7 +854,7 @@ const int SNAKE_NPATHS = sizeof(SNAKE_PATHS) / sizeof(SNAKE_PATHS[0]);
 const snake_guidance_kernel SNAKE_GUIDANCES[] = {
     {"lookahead", lookahead_check, no_memory, no_init, lookahead_eval},
     {"rate", rate_check, no_memory, no_init, rate_eval},
-    {"los", los_check, no_memory, no_init, los_eval},
+    {"los", los_check, los_memory, no_init, los_eval},
     {"ilos", ilos_check, ilos_memory, no_init, ilos_eval},
 };
 const int SNAKE_NGUIDANCES = sizeof(SNAKE_GUIDANCES) / sizeof(SNAKE_GUIDANCES[0]);

@@ -17,7 +17,29 @@ out of every statistic; a statistic of no samples is None):
 * ``max_abs_torque`` [N m]: max |tau_i| of the applied torques over the kept samples and joints;
   ``max_abs_torque_demanded`` [N m]: the same of the demanded torques (``torques``);
 * ``torque_saturated_fraction`` [-]: the fraction of kept samples at which some joint's demanded torque
-  was clamped (0 without a torque limit).
+  was clamped (0 without a torque limit);
+* ``steady_speed`` [m/s]: progress along the path over the last quarter, the arc length from gamma* at
+  its first sample to gamma* at its last over the time between them (it does not depend on which of
+  two equidistant path points the start projects to, as ``mean_speed`` does);
+* ``progress`` [m]: the arc length from gamma* of the first sample to that of the last (``mean_speed``
+  times the time);
+* ``last_quarter_mean_abs_path_heading_error`` [rad]: over the last quarter, the mean of
+  |wrap(theta_bar - chi_p(gamma*))|, the heading against the path's tangent angle at the closest point:
+  one reference for every guidance law (``last_quarter_mean_abs_heading_error`` is against each law's
+  own theta_d); None without a path;
+* ``steady_max_abs_torque``, ``transient_max_abs_torque`` [N m]: max |tau_i| of the applied torques
+  over all joints, over the last quarter and over the samples before it;
+* ``phi0_saturated_fraction`` [-] (with ``phi0_max``): the share of the last quarter's samples at which
+  the heading law's demanded offset exceeded its limit, |phi0_demanded| > phi0_max (a sample without a
+  demanded offset, NaN, counts as not saturated);
+* ``phi0_variation_rate`` [rad/s]: the total variation of phi0 over the last quarter,
+  sum_k |phi0[k+1] - phi0[k]| over its kept samples, divided by its duration (a measure of chattering;
+  at 100 Hz sampling it is a lower bound of the 1 kHz signal's);
+* ``cost_of_transport`` [-] (with ``weight`` = M g [N]): over the last quarter, the actuators' absolute
+  work (as ``energy``) divided by the weight and the progress along the path, E / (M g d); None where the
+  progress is not positive.
+
+"Steady state" is the last quarter of the simulated time throughout, "transient" what comes before it.
 
 The torque statistics see only the kept samples: with ``sample_every = 10`` at 1 kHz control they are
 sampled at 100 Hz, which resolves the gait (0.2 Hz and its harmonics) but can miss a peak shorter than
@@ -38,7 +60,9 @@ CROSS_TRACK_BAND = 0.05
 #: the keys of ``run_metrics``, in order
 METRIC_KEYS = ("time_to_5cm", "last_quarter_max_abs_cross_track", "last_quarter_mean_abs_cross_track",
                "last_quarter_mean_abs_heading_error", "final_cross_track", "final_heading_error",
-               "mean_speed", "energy", "max_abs_torque", "max_abs_torque_demanded", "torque_saturated_fraction")
+               "mean_speed", "energy", "max_abs_torque", "max_abs_torque_demanded", "torque_saturated_fraction",
+               "steady_speed", "progress", "last_quarter_mean_abs_path_heading_error", "steady_max_abs_torque",
+               "transient_max_abs_torque", "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport")
 
 
 def _finite(x: np.ndarray) -> np.ndarray:
@@ -85,7 +109,9 @@ def _closest_gammas(path, cm: np.ndarray) -> tuple[float, float] | None:
 
 
 def mean_speed(traj, path) -> float | None:
-    """Mean progress along ``path`` [m/s] (see the module docstring)."""
+    """Mean progress along ``path`` [m/s] (see the module docstring); None without a path."""
+    if path is None:
+        return None
     t = np.asarray(traj.t, float)
     gamma = getattr(traj, "gamma_closest", None)
     if gamma is not None and np.isfinite(gamma).sum() >= 2:
@@ -112,9 +138,67 @@ def energy(t: np.ndarray, torques: np.ndarray, joint_rates: np.ndarray) -> float
     return float(np.sum(0.5 * (pp[1:] + pp[:-1]) * np.diff(tt)))
 
 
-def run_metrics(traj, path=None) -> dict:
+def _gammas(traj, path) -> np.ndarray | None:
+    """gamma* per sample: the recorded one, else projected along the trajectory (None without either)."""
+    gamma = getattr(traj, "gamma_closest", None)
+    if gamma is not None and np.isfinite(gamma).sum() >= 2:
+        return np.asarray(gamma, float)
+    if path is None:
+        return None
+    out, hint = np.full(len(traj.t), np.nan), None
+    for k, p in enumerate(np.asarray(traj.cm, float)):
+        if np.isfinite(p).all():
+            hint = out[k] = path.project(p, hint)
+    return out
+
+
+def _progress(path, t: np.ndarray, gamma: np.ndarray, mask: np.ndarray):
+    """(arc length from the first to the last finite gamma* in ``mask``, the time between them)."""
+    ok = mask & np.isfinite(gamma)
+    if ok.sum() < 2:
+        return None, None
+    g, tt = gamma[ok], t[ok]
+    return float(path.arc_length(g[0], g[-1])), float(tt[-1] - tt[0])
+
+
+def _steady(traj, path, t, quarter, tau, phi0_max, weight) -> dict:
+    """The steady-state and cost-of-control metrics of the module docstring."""
+    out = dict.fromkeys(("steady_speed", "progress", "last_quarter_mean_abs_path_heading_error",
+                         "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport"))
+    absmax = lambda x: np.abs(x).max()      # noqa: E731
+    out["steady_max_abs_torque"] = _stat(absmax, tau[quarter].ravel()) if tau.size else None
+    out["transient_max_abs_torque"] = _stat(absmax, tau[~quarter].ravel()) if tau.size else None
+    phi0 = np.asarray(traj.phi0, float)[quarter]
+    ok = np.isfinite(phi0)
+    tq = t[quarter][ok]
+    if tq.size >= 2 and tq[-1] > tq[0]:
+        out["phi0_variation_rate"] = float(np.abs(np.diff(phi0[ok])).sum() / (tq[-1] - tq[0]))
+    if phi0_max is not None and quarter.any():
+        demanded = np.asarray(traj.phi0_demanded, float)[quarter]
+        out["phi0_saturated_fraction"] = float(np.mean(np.isfinite(demanded) & (np.abs(demanded) > phi0_max)))
+    gamma = _gammas(traj, path) if path is not None else None
+    if gamma is None:
+        return out
+    out["progress"], _ = _progress(path, t, gamma, np.ones(t.size, bool))
+    d, span = _progress(path, t, gamma, quarter)
+    if d is not None and span > 0:
+        out["steady_speed"] = d / span
+    heading = np.asarray(traj.heading, float)
+    rows = np.flatnonzero(quarter & np.isfinite(gamma) & np.isfinite(heading))
+    if rows.size:
+        chi = np.array([math.atan2(*np.asarray(path.tangent(gamma[k]), float)[::-1]) for k in rows])
+        out["last_quarter_mean_abs_path_heading_error"] = float(np.abs(np.angle(np.exp(1j * (heading[rows] - chi))))
+                                                               .mean())
+    if weight is not None and d is not None and d > 0 and tau.size:
+        work = energy(t[quarter], tau[quarter], np.asarray(traj.joint_rates, float)[quarter])
+        out["cost_of_transport"] = None if work is None else work / (weight * d)
+    return out
+
+
+def run_metrics(traj, path=None, *, phi0_max: float | None = None, weight: float | None = None) -> dict:
     """The metrics of the module docstring for a ``snake_mj.Trajectory`` on ``path`` (a
-    ``snake_mj.paths.Path``; without it ``mean_speed`` is None unless the trajectory records gamma*)."""
+    ``snake_mj.paths.Path``; without it ``mean_speed`` and the path-based steady-state metrics are None). ``phi0_max`` [rad]: the heading law's offset limit
+    (for ``phi0_saturated_fraction``); ``weight`` [N]: M g of the robot (for ``cost_of_transport``)."""
     t = np.asarray(traj.t, float)
     e = np.asarray(traj.cross_track, float)
     he = np.asarray(traj.heading_error, float)
@@ -126,7 +210,7 @@ def run_metrics(traj, path=None) -> dict:
     max_tau = _stat(np.max, np.abs(tau).ravel()) if tau.size else None
     both = np.isfinite(demanded).all(axis=-1) & np.isfinite(tau).all(axis=-1) if tau.size else np.zeros(0, bool)
     clamped = (demanded[both] != tau[both]).any(axis=-1)
-    return {
+    out = {
         "time_to_5cm": time_to_band(t, e) if t.size else None,
         "last_quarter_max_abs_cross_track": _stat(lambda x: np.abs(x).max(), e[quarter]),
         "last_quarter_mean_abs_cross_track": _stat(lambda x: np.abs(x).mean(), e[quarter]),
@@ -138,4 +222,6 @@ def run_metrics(traj, path=None) -> dict:
         "max_abs_torque": max_tau,
         "max_abs_torque_demanded": _stat(np.max, np.abs(demanded).ravel()) if demanded.size else None,
         "torque_saturated_fraction": float(clamped.mean()) if clamped.size else None,
+        **_steady(traj, path, t, quarter, tau, phi0_max, weight),
     }
+    return {k: out[k] for k in METRIC_KEYS}
