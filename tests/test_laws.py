@@ -67,7 +67,7 @@ def test_ilos_integrator_is_the_discrete_law_of_ilospsi():
     """theta_d = chi_p - atan((e + sigma e_int)/Delta) and e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2)."""
     law = IntegralLOS(distance=0.4, sigma=0.03)
     path = Straight(direction=(1.0, 1.0))
-    mem = [0.2]
+    mem = [0.2, 0.0, 0.0]              # e_int, the rate filter (unused without feedforward)
     ctx = _ctx(path, (1.0, 0.3), (0.0, 0.0), dt=2e-3)
     out = law(ctx, mem)
     e = ctx.cross_track
@@ -85,9 +85,10 @@ def test_the_feedforward_is_the_rate_of_the_path_angle_at_the_closest_point():
         angle = 0.7
         cm = (2.0 - e) * np.array([math.cos(angle), math.sin(angle)])
         velocity = v * np.array([-math.sin(angle), math.cos(angle)])
-        out = PathTangentialLOS()(_ctx(path, cm, velocity), None)
+        law = PathTangentialLOS()
+        out = law(_ctx(path, cm, velocity), law.init(None))     # the first sample starts the rate's low-pass
         assert out.theta_d_dot == pytest.approx(v / (2.0 - e), rel=1e-12)
-        assert math.isnan(PathTangentialLOS(feedforward=False)(_ctx(path, cm, velocity), None).theta_d_dot)
+        assert math.isnan(PathTangentialLOS(feedforward=False)(_ctx(path, cm, velocity), [0.0, 0.0]).theta_d_dot)
 
 
 def test_the_reference_filter_is_the_exact_discretization_of_the_third_order_filter():
@@ -204,7 +205,8 @@ def test_the_laws_are_selectable_from_the_command_line_toml_and_api(tmp_path):
                  "cascaded", "--heading.k_theta", "40", "--duration", "1", "--no-save", "--quiet",
                  "--summary-json", str(summary)]) == 0
     s = json.loads(summary.read_text())
-    assert s["scenario"]["guidance"] == {"law": "ilos", "distance": 0.25, "sigma": 0.03, "feedforward": False}
+    assert s["scenario"]["guidance"] == {"law": "ilos", "distance": 0.25, "sigma": 0.03, "feedforward": False,
+                                          "rate_time_constant": 1.0}
     assert s["scenario"]["heading"]["law"] == "cascaded" and s["scenario"]["heading"]["k_theta"] == 40.0
     assert s["controller_backend"] == "native" if native.available() else True
     assert set(METRIC_KEYS) <= set(s) and set(METRIC_KEYS) <= set(RECORD_KEYS)
