@@ -31,26 +31,29 @@ class Gait(Part):
 @register
 @dataclass(frozen=True)
 class Serpenoid(Gait):
-    """S_i(t) = alpha sin(omega t + (i - 1) delta), i = 1..N-1 (eq. 28 without the offset phi0).
+    """S_i(t) = alpha sin(omega t + (i - 1) delta + phase), i = 1..N-1 (eq. 28 without the offset phi0).
 
     Attributes:
         alpha: amplitude [rad] (paper Sec. 8: pi/6).
         omega: angular frequency [rad/s] (Sec. 8: 2 pi / 5).
         delta: phase shift between consecutive joints [rad] (Sec. 8: 2 pi / 9). delta > 0 sends the
             body wave from head to tail, so the snake moves toward its head.
+        phase: the wave's phase at t = 0 [rad] (the paper: 0).
     """
 
     alpha: float = param(math.pi / 6, "rad", "amplitude", ge=0.0, eq="eq. (28), Sec. 8")
     omega: float = param(2 * math.pi / 5, "rad/s", "angular frequency", eq="eq. (28), Sec. 8")
     delta: float = param(2 * math.pi / 9, "rad", "phase shift between consecutive joints",
                          eq="eq. (28), Sec. 8")
+    phase: float = param(0.0, "rad", "phase of the wave at t = 0 (0 in the paper; the benchmark draws it "
+                         "per seeded start)")
 
     name = "serpenoid"
     c_kernel = "serpenoid"
 
     def __call__(self, t: float, n_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(S, S', S'') at time t, each (n_joints,)."""
-        phase = self.omega * t + np.arange(n_joints) * self.delta
+        phase = self.omega * t + np.arange(n_joints) * self.delta + self.phase
         s, c = np.sin(phase), np.cos(phase)
         a, w = self.alpha, self.omega
         return a * s, a * w * c, -a * w * w * s

@@ -816,9 +816,9 @@ static int cascaded_eval(const double* p, int np, double* mem, const double* in,
 }
 
 // =============================================================================== gaits
-// serpenoid: S_i = alpha sin(omega t + (i - 1) delta); params (alpha, omega, delta)
+// serpenoid: S_i = alpha sin(omega t + (i - 1) delta + phase); params (alpha, omega, delta, phase)
 static int serpenoid_check(const double* p, int np) {
-  if (np != 3) return 1;
+  if (np != 4) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   return p[0] >= 0 ? 0 : 1;
@@ -828,7 +828,7 @@ static void serpenoid_eval(const double* p, int np, double t, int nj, double* s,
   (void)np;
   const double alpha = p[0], omega = p[1], delta = p[2];
   for (int i = 0; i < nj; i++) {
-    const double phase = omega * t + i * delta;
+    const double phase = omega * t + i * delta + p[3];
     const double sn = sin(phase), cs = cos(phase);
     s[i] = alpha * sn;
     s_dot[i] = alpha * omega * cs;

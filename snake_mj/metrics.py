@@ -27,6 +27,12 @@ out of every statistic; a statistic of no samples is None):
   |wrap(theta_bar - chi_p(gamma*))|, the heading against the path's tangent angle at the closest point:
   one reference for every guidance law (``last_quarter_mean_abs_heading_error`` is against each law's
   own theta_d); None without a path;
+* ``last_quarter_mean_heading_lag`` [rad]: the signed mean over the last quarter of wrap(theta_bar -
+  theta_d), how far the heading trails (or leads) the guidance's heading;
+  ``last_quarter_mean_sideslip`` [rad]: the signed mean over the last quarter of
+  wrap(atan2(p') - theta_bar), the angle of the CM's velocity from the heading (samples with p' = 0 left
+  out); together with the path heading error they split the course's angle from the path:
+  course - chi_p = (theta_bar - chi_p) + sideslip;
 * ``steady_max_abs_torque``, ``transient_max_abs_torque`` [N m]: max |tau_i| of the applied torques
   over all joints, over the last quarter and over the samples before it;
 * ``phi0_saturated_fraction`` [-] (with ``phi0_max``): the share of the last quarter's samples at which
@@ -62,7 +68,8 @@ METRIC_KEYS = ("time_to_5cm", "last_quarter_max_abs_cross_track", "last_quarter_
                "last_quarter_mean_abs_heading_error", "final_cross_track", "final_heading_error",
                "mean_speed", "energy", "max_abs_torque", "max_abs_torque_demanded", "torque_saturated_fraction",
                "steady_speed", "progress", "last_quarter_mean_abs_path_heading_error", "steady_max_abs_torque",
-               "transient_max_abs_torque", "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport")
+               "transient_max_abs_torque", "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport",
+               "last_quarter_mean_heading_lag", "last_quarter_mean_sideslip")
 
 
 def _finite(x: np.ndarray) -> np.ndarray:
@@ -164,9 +171,18 @@ def _progress(path, t: np.ndarray, gamma: np.ndarray, mask: np.ndarray):
 def _steady(traj, path, t, quarter, tau, phi0_max, weight) -> dict:
     """The steady-state and cost-of-control metrics of the module docstring."""
     out = dict.fromkeys(("steady_speed", "progress", "last_quarter_mean_abs_path_heading_error",
-                         "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport"))
+                         "phi0_saturated_fraction", "phi0_variation_rate", "cost_of_transport",
+                         "last_quarter_mean_heading_lag", "last_quarter_mean_sideslip"))
     absmax = lambda x: np.abs(x).max()      # noqa: E731
     out["steady_max_abs_torque"] = _stat(absmax, tau[quarter].ravel()) if tau.size else None
+    heading = np.asarray(traj.heading, float)
+    wrap = lambda x: np.angle(np.exp(1j * x))       # noqa: E731
+    # heading_error = wrap(theta_d - theta_bar): the lag theta_bar - theta_d is its negative
+    out["last_quarter_mean_heading_lag"] = _stat(np.mean, -np.asarray(traj.heading_error, float)[quarter])
+    v = np.asarray(traj.cm_velocity, float)[quarter]
+    moving = np.hypot(v[:, 0], v[:, 1]) > 0 if v.size else np.zeros(0, bool)
+    out["last_quarter_mean_sideslip"] = _stat(np.mean, wrap(np.arctan2(v[moving, 1], v[moving, 0])
+                                                            - heading[quarter][moving])) if moving.any() else None
     out["transient_max_abs_torque"] = _stat(absmax, tau[~quarter].ravel()) if tau.size else None
     phi0 = np.asarray(traj.phi0, float)[quarter]
     ok = np.isfinite(phi0)
@@ -183,7 +199,6 @@ def _steady(traj, path, t, quarter, tau, phi0_max, weight) -> dict:
     d, span = _progress(path, t, gamma, quarter)
     if d is not None and span > 0:
         out["steady_speed"] = d / span
-    heading = np.asarray(traj.heading, float)
     rows = np.flatnonzero(quarter & np.isfinite(gamma) & np.isfinite(heading))
     if rows.size:
         chi = np.array([math.atan2(*np.asarray(path.tangent(gamma[k]), float)[::-1]) for k in rows])

@@ -220,3 +220,22 @@ def test_the_laws_are_selectable_from_the_command_line_toml_and_api(tmp_path):
     api = Scenario(path="waypoints", heading=CascadedHeading(k_theta=40.0), guidance=IntegralLOS(sigma=0.03))
     assert toml.heading == api.heading and toml.guidance == api.guidance and toml.path == api.path
     assert Scenario().guidance.name == "lookahead" and Scenario().heading.name == "pd"     # the defaults
+
+
+def test_the_gaits_phase_shifts_the_wave_in_python_and_in_c():
+    """S_i(t) with phase = S_i(t + phase / omega) without; the C kernel gives the same run as Python."""
+    from snake_mj.controllers import Serpenoid
+
+    g0, g1 = Serpenoid(), Serpenoid(phase=1.3)
+    for t in (0.0, 0.7, 3.1):
+        for a, b in zip(g1(t, 3), g0(t + 1.3 / g0.omega, 3)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    if not native.available():
+        pytest.skip("no native library")
+    s = Scenario(path="circle", heading="cascaded", guidance="ilos", duration=1.0,
+                 **{"gait.phase": 1.3, "guidance.feedforward": True})
+    fast, plain = (s.simulate(controller_backend=b, sample_every=10) for b in ("auto", "python"))
+    assert fast.controller_backend == "native"
+    np.testing.assert_allclose(fast.joint_angles, plain.joint_angles, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.q_ref, plain.q_ref, rtol=0, atol=1e-9)
+    assert np.abs(fast.q_ref[0] - Scenario(path="circle", duration=0.01).simulate().q_ref[0]).max() > 0.1

@@ -1,24 +1,28 @@
-"""The field's path-following laws compared on one benchmark: laws x paths x cases, on the verified plant.
+"""The field's path-following laws compared on one benchmark: laws x paths x cases x seeded starts.
 
-    python -m snake_mj.benchmark --out DIR [--doc docs/benchmark.md] [--quick] [--workers N] [--no-rrd]
+    python -m snake_mj.benchmark --out DIR [--doc docs/benchmark.md] [--quick] [--seeds K] [--duration S]
+                                 [--engine pool|auto|local|dask] [--workers N] [--no-rrd]
 
 runs every law of ``suite.LAWS`` on every path of ``suite.PATHS`` under every case of ``suite.CASES``
-(nominal, an incline across the path, a friction mismatch, a torque limit), each from the paper's
-initial condition, on all cores (``runner``), plus a few diagnostic runs (``targets``). It writes
+(nominal, an incline across the path, a friction mismatch, a torque limit, Coulomb friction with another
+anisotropy ratio), each from ``suite.SEEDS`` seeded starts drawn the same way for every law and case
+(``suite.start``), on all cores (``--engine pool``: ``runner``'s process pool, the default; ``auto``,
+``local``, ``dask``: the sweep engine, ``dispatch``), plus a few diagnostic runs (``targets``). It writes
 
-* ``DIR/benchmark.json``: one record per run (``runner.RECORD_KEYS``: the law, the heading and guidance
-  parts, path, case, status, the metrics of ``snake_mj.metrics.run_metrics``, the recording), the targets
-  of issue 8 evaluated from the records, the averaged-model constants, the diagnostics, the wall time;
+* ``DIR/records.parquet``: one row per run (``runner.RECORD_KEYS``: the law, the parts, path, case, the
+  seeded start, status, the metrics of ``snake_mj.metrics.run_metrics``, the recording);
+* ``DIR/benchmark.json``: the cells (``cells.cells``: per law, path and case the success rate and the
+  median, quartiles and maximum of each metric over the seeds), the targets evaluated from them, the
+  averaged-model constants, the diagnostics, the wall time;
 * ``DIR/runs/<id>.rrd``: the recording of each run (``--no-rrd``: none);
-* ``DIR/<path>.png``: per path, the CM trails of all laws and their |e|(t) (nominal case), and
-  ``DIR/straight-incline.png`` (the incline case);
-* with ``--doc FILE``, the Markdown report ``report.render`` makes from ``benchmark.json`` (a table per
-  path, the best value of each column marked within each case, the laws' equations and sources, the
-  targets, where a law misses its published claim), with links to the figures relative to FILE.
+* ``DIR/<path>.png``: per path, the CM trails of all laws from the first start and the median and
+  quartile band of |e|(t) over the starts (nominal case), and ``DIR/straight-incline.png``;
+* with ``--doc FILE``, the Markdown report ``report.render`` makes from ``benchmark.json``, with links to
+  the figures relative to FILE.
 
-``--quick`` runs a small version (three laws, two paths, two cases, 10 s) for the tests.
-Exit status: 0 done (whatever the targets say: they are measurements); 2 invalid input or matplotlib
-missing.
+``--quick`` runs a small version (three laws, two paths, two cases, two starts, 10 s) for the tests; its
+targets are not judged. Exit status: 0 done (whatever the targets say: they are measurements); 2 invalid
+input or matplotlib missing.
 """
 
 from __future__ import annotations
@@ -30,30 +34,48 @@ import time
 from pathlib import Path
 
 from snake_mj.controllers.averaged import averaged_model
-from snake_mj.benchmark import figures, report, runner, suite, targets
+from snake_mj.benchmark import cells, figures, report, runner, suite, targets
 from snake_mj.scenario import Scenario
 
 __all__ = ["FORMAT", "run_benchmark"]
 
 #: version of benchmark.json's layout
-FORMAT = 1
+FORMAT = 2
+#: the engines of ``run_benchmark``: "pool" (``runner.run_all``) or one of the sweep engine's
+ENGINES = ("pool", "auto", "local", "dask")
 
 
-def run_benchmark(out, quick: bool = False, workers: int | None = None, rrd: bool = True, progress=None) -> dict:
-    """Run the benchmark (or its quick version) into ``out``; returns the contents of ``benchmark.json``."""
+def run_benchmark(out, quick: bool = False, workers: int | None = None, rrd: bool = True, progress=None,
+                  seeds: int | None = None, duration: float | None = None, engine: str = "pool") -> dict:
+    """Run the benchmark (or its quick version) into ``out``; returns the contents of ``benchmark.json``.
+    ``seeds``, ``duration``: override the number of seeded starts and the simulated time of each run
+    (a reduced benchmark: the report says so); ``engine``: one of ``ENGINES``."""
+    from snake_mj.params import ParameterError
+
+    if engine not in ENGINES:
+        raise ParameterError("engine", engine, "one of " + ", ".join(ENGINES))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figures.require_matplotlib()
-    runs = suite.plan(quick)
-    tasks = [runner.task(r.id, r.law.name, r.path, r.case.name, r.scenario, out, rrd) for r in runs]
+    runs = suite.plan(quick, seeds, duration)
+    tasks = [runner.task(r.id, r.law.name, r.path, r.case.name, r.scenario, out, rrd, r.start) for r in runs]
     diag = targets.diagnostic_runs(quick)
     tasks += [runner.task(i, "diagnostic", keys["path"], "nominal", Scenario(**keys), out, rrd)
               for i, _, keys in diag]
     started = time.perf_counter()
-    results = runner.run_all(tasks, workers, progress)
+    if engine == "pool":
+        results = runner.run_all(tasks, workers, progress)
+    else:
+        from snake_mj.benchmark.dispatch import run_on_engine
+
+        results = run_on_engine(tasks, engine, workers, progress)
     wall = time.perf_counter() - started
     records = [r["record"] for r in results[:len(runs)]]
     duration = runs[0].scenario.duration
+    n_seeds = len({r.start.seed for r in runs})
+    reach = {p.name: suite.first_turn_end(Scenario(**p.keys).path) for p in suite.PATHS if p.must_reach}
+    table = cells.cells(records, suite.SUCCESS_TIME, reach)
+    cells.write_table(records, out / "records.parquet")
     base = Scenario()
     model = averaged_model(base.controller_params(), base.gait)
     diagnostics = {"offsets": [], "gait_mean_model": _gait_mean_model(base), "sensitivity": []}
@@ -66,28 +88,38 @@ def run_benchmark(out, quick: bool = False, workers: int | None = None, rrd: boo
                                            "predicted_speed": model.speed})
         elif kind == "gait_mean":
             diagnostics["cascaded_gait_mean"] = res["record"]
+        elif kind == "plain":
+            diagnostics["cascaded_plain"] = res["record"]
         else:
             diagnostics["sensitivity"].append({"distance": keys["guidance.distance"],
                                                "k_theta": keys["heading.k_theta"], **res["record"]})
     data = {
-        "format": FORMAT, "quick": quick, "duration": duration, "workers": workers or os.cpu_count(),
-        "wall_time": wall, "runs": len(tasks),
+        "format": FORMAT, "quick": quick, "duration": duration, "seeds": n_seeds,
+        "reduced": not quick and (n_seeds < suite.SEEDS or duration < suite.DURATION),
+        "success_time": suite.SUCCESS_TIME, "reach": reach, "saturation_limit": cells.SATURATION_LIMIT,
+        "engine": engine, "workers": workers or os.cpu_count(),
+        "wall_time": wall, "runs": len(tasks), "law_runs": len(records),
         "laws": {law.name: {"title": law.title, "keys": law.keys, "sources": law.sources,
-                            "parts": _parts(law)} for law in suite.LAWS},
-        "cases": {c.name: c.title for c in suite.CASES},
-        "paths": {p.name: Scenario(**p.keys).path.describe() for p in suite.PATHS},
+                            "parts": _parts(law)}
+                 for law in suite.LAWS if any(r.law.name == law.name for r in runs)},
+        "cases": {c.name: c.title for c in suite.CASES if any(r.case.name == c.name for r in runs)},
+        "paths": {p.name: Scenario(**p.keys).path.describe() for p in suite.PATHS
+                  if any(r.path == p.name for r in runs)},
         "averaged_model": {k: getattr(model, k) for k in ("lambda_1", "lambda_2", "speed", "turn_gain", "c_p",
                                                           "X", "Y", "period")},
-        "targets": targets.evaluate_targets(records, duration),
+        "targets": targets.evaluate_targets(table, quick),
         "diagnostics": diagnostics,
-        "records": records,
+        "cells": table,
     }
     (out / "benchmark.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
     by_id = {r["record"]["id"]: r for r in results}
     for path in dict.fromkeys(r.path for r in runs):
         scenario = next(r.scenario for r in runs if r.path == path)
         for case in ("nominal", "incline"):
-            traces = {r.law.name: by_id[r.id]["trace"] for r in runs if r.path == path and r.case.name == case}
+            traces: dict[str, list] = {}
+            for r in runs:
+                if r.path == path and r.case.name == case:
+                    traces.setdefault(r.law.name, []).append(by_id[r.id]["trace"])
             if traces and (case == "nominal" or path == "straight"):
                 name = path if case == "nominal" else f"{path}-{case}"
                 figures.path_figure(f"{path} ({case})", scenario.path_polyline(), traces, out / f"{name}.png")

@@ -18,6 +18,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="benchmark.json, the figures, runs/*.rrd")
     p.add_argument("--doc", metavar="FILE", help="also render the report (Markdown) here")
     p.add_argument("--quick", action="store_true", help="a small version for tests (not the benchmark)")
+    p.add_argument("--seeds", type=int, metavar="K", help="seeded starts per cell (default: 20; fewer: a reduced "
+                   "benchmark, and the report says so)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time of each run [s] (default: 200)")
+    p.add_argument("--engine", default="pool", choices=("pool", "auto", "local", "dask"),
+                   help="pool: this module's process pool (default); auto, local, dask: the sweep engine")
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the CPU count)")
     p.add_argument("--no-rrd", action="store_true", help="do not write the .rrd recordings")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -41,14 +46,15 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         data = run_benchmark(args.out, quick=args.quick, workers=args.workers, rrd=not args.no_rrd,
-                             progress=progress)
+                             progress=progress, seeds=args.seeds, duration=args.duration, engine=args.engine)
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
     if args.doc:
         write_doc(data, args.doc, args.out)
     if not args.quiet:
         for name, t in data["targets"].items():
-            print(f"target {name}: {t['measured']}: " + {True: "met", False: "not met", None: "not run"}[t["met"]])
+            verdict = "not judged" if data["quick"] else {True: "met", False: "not met", None: "not run"}[t["met"]]
+            print(f"target {name}: {t['measured']}: {verdict}")
         print(f"{data['runs']} runs in {data['wall_time']:.0f} s on {data['workers']} workers")
     return EXIT_OK
 

@@ -23,7 +23,8 @@ SAMPLE_EVERY = 10
 #: kept samples between two points of the figures' traces (10 Hz)
 TRACE_EVERY = 10
 #: the keys of a record, in order (the metrics are ``snake_mj.metrics.METRIC_KEYS``)
-RECORD_KEYS = ("id", "law", "heading_law", "guidance", "path", "case", "status", "message", *METRIC_KEYS,
+RECORD_KEYS = ("id", "law", "heading_law", "guidance", "path", "case", "seed", "start_offset", "start_side",
+               "start_heading", "start_phase", "initial_cross_track", "status", "message", *METRIC_KEYS,
                "simulated_time", "wall_time", "controller_backend", "recording")
 
 
@@ -45,9 +46,16 @@ def run_one(task: dict) -> dict:
     finally:
         if recorder is not None:
             recorder.close()
-    metrics = run_metrics(traj, scenario.path)
+    phi0_max = scenario.heading.values().get("phi0_max")
+    metrics = run_metrics(traj, scenario.path, phi0_max=phi0_max,
+                          weight=params.n_links * params.link_mass * params.gravity)
+    start = task.get("start") or {}
+    e0 = traj.cross_track[0] if len(traj) else None
     record = {"id": task["id"], "law": task["law"], "heading_law": scenario.heading.name,
               "guidance": scenario.guidance.name, "path": task["path"], "case": task["case"],
+              "seed": start.get("seed"), "start_offset": start.get("offset"), "start_side": start.get("side"),
+              "start_heading": start.get("heading"), "start_phase": start.get("phase"),
+              "initial_cross_track": None if e0 is None else float(e0),
               "status": traj.status, "message": traj.message, **metrics,
               "simulated_time": float(traj.t[-1]) if len(traj) else 0.0, "wall_time": traj.wall_time,
               "controller_backend": traj.controller_backend, "recording": task["rrd_name"]}
@@ -57,11 +65,14 @@ def run_one(task: dict) -> dict:
     return {"record": record, "trace": trace}
 
 
-def task(run_id: str, law: str, path: str, case: str, scenario, out: Path, rrd: bool) -> dict:
-    """The task of one run for ``run_one`` (its recording at ``out / runs / <id>.rrd`` if ``rrd``)."""
+def task(run_id: str, law: str, path: str, case: str, scenario, out: Path, rrd: bool, start=None) -> dict:
+    """The task of one run for ``run_one`` (its recording at ``out / runs / <id>.rrd`` if ``rrd``);
+    ``start``: the seeded start (``suite.Start``) for the record, or None."""
     name = f"runs/{run_id}.rrd"
+    st = None if start is None else {"seed": start.seed, "offset": start.offset, "side": start.side,
+                                     "heading": start.heading, "phase": start.phase}
     return {"id": run_id, "law": law, "path": path, "case": case, "scenario": scenario.to_dict(),
-            "rrd": str(out / name) if rrd else None, "rrd_name": name if rrd else None}
+            "rrd": str(out / name) if rrd else None, "rrd_name": name if rrd else None, "start": st}
 
 
 def run_all(tasks: list[dict], workers: int | None = None, progress=None) -> list[dict]:

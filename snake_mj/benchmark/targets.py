@@ -1,17 +1,26 @@
-"""The benchmark's targets (issue 8, point 5) and its diagnostic runs, evaluated from the records.
+"""The benchmark's targets and its diagnostic runs, evaluated from the cells (``cells``: the seeded runs of
+each law, path and case, summed up).
 
-Targets, each computed from the records with the criterion stated here, never assumed:
+Targets, each computed from the cells with the criterion stated here, never assumed. "Median" is the
+median over a cell's seeded starts of the last-quarter mean |e|; a law **qualifies** for a target only
+where phi0 was saturated less than 1 % of the steady-state time in every run of its cell
+(``cells.SATURATION_LIMIT``):
 
-* ``circle``, ``sine``: on the path (nominal case) the best law keeps the last-quarter mean |e| <= 1 cm;
-* ``incline``: on the straight path with the 5 deg incline across it, integral LOS (``ilos-pd``) keeps the
-  last-quarter mean |e| <= 5 mm where look-ahead LOS (``lookahead-pd``) keeps >= 2 cm;
-* ``cascaded``: the cascaded law converges on the straight and slope paths (nominal): |e| < 5 cm from a
-  time on (``time_to_5cm``) that is before the last quarter of the run, and the last-quarter mean |e| is
-  below 1 cm.
+* ``circle``, ``sine``: on the path (nominal case) the best qualifying law's median is <= 1 cm;
+* ``incline``: on the straight path with the 5 deg incline across it, integral LOS (``ilos-pd``) qualifies
+  with a median <= 5 mm where look-ahead LOS (``lookahead-pd``) keeps a median >= 2 cm;
+* ``cascaded``: the cascaded law inside its theorem's hypothesis (``cascaded-theorem``, Delta > |X/Y|)
+  converges on the straight and slope paths (nominal): every seeded run succeeds (``cells.succeeded``),
+  the median is below 1 cm, and it qualifies. This is the verdict that tests the theorem; the same
+  numbers of ``cascaded`` (Delta = 0.25 m, outside the hypothesis) are given beside it.
+
+In the quick version (a few seconds per run) the targets are not judged: ``met`` is None and the
+measured text says so.
 
 Diagnostics (extra runs, not laws x paths x cases): the averaged-model constants against the plant (the
-gait with a constant offset phi0 turns at turn_gain v_bar phi0), and the cascaded law with the source's
-gait-mean feed-forward (``cancel_gait_mean``).
+gait with a constant offset phi0 turns at turn_gain v_bar phi0), the cascaded law with the source's
+gait-mean feed-forward (``cancel_gait_mean``), and a gain-sensitivity grid of ``cascaded-ilos`` on the sine
+from the paper's start.
 """
 
 from __future__ import annotations
@@ -20,82 +29,115 @@ import math
 
 import numpy as np
 
+from snake_mj.benchmark.cells import find_cell
+
 __all__ = ["DIAGNOSTIC_OFFSETS", "TARGETS", "diagnostic_runs", "evaluate_targets", "offset_turn"]
 
 TARGETS = {
-    "circle": "circle, nominal: the best law's last-quarter mean |e| <= 1 cm",
-    "sine": "sine, nominal: the best law's last-quarter mean |e| <= 1 cm",
-    "incline": "straight, 5° incline across: ilos-pd's last-quarter mean |e| <= 5 mm, lookahead-pd's >= 2 cm",
-    "cascaded": "cascaded converges on straight and slope (nominal): |e| < 5 cm from before the last "
-                "quarter on, last-quarter mean |e| < 1 cm",
+    "circle": "circle, nominal: the best qualifying law's median last-quarter mean |e| <= 1 cm",
+    "sine": "sine, nominal: the best qualifying law's median last-quarter mean |e| <= 1 cm",
+    "incline": "straight, 5° incline across: ilos-pd qualifies with a median <= 5 mm, lookahead-pd's median "
+               ">= 2 cm",
+    "cascaded": "cascaded-theorem (Δ > |X/Y|) converges on straight and slope (nominal): every run succeeds, "
+                "median < 1 cm, qualifies",
 }
 
 #: the constant offsets [rad] of the averaged-model check, and its duration [s] (the first 20 s are left out)
 DIAGNOSTIC_OFFSETS = (0.05, 0.1, -0.2)
 DIAGNOSTIC_DURATION = 60.0
 
-
-def _find(records, **keys):
-    out = [r for r in records if all(r.get(k) == v for k, v in keys.items())]
-    return out[0] if out else None
+LQ = "last_quarter_mean_abs_cross_track"
 
 
-def evaluate_targets(records: list[dict], duration: float) -> dict:
-    """{target: {"criterion", "measured" (words), "values", "met" (True, False or None: not run)}}."""
+def _median(cell) -> float | None:
+    return None if cell is None else cell["stats"][LQ]["median"]
+
+
+def _mm(x) -> str:
+    return "—" if x is None else f"{x * 1000:.3g} mm"
+
+
+def _sat(cell) -> str:
+    m = cell["stats"]["phi0_saturated_fraction"]["max"]
+    return "φ0 saturation n/a" if m is None else f"φ0 saturated up to {100 * m:.2g} % of the steady state"
+
+
+def evaluate_targets(table: list[dict], quick: bool = False) -> dict:
+    """{target: {"criterion", "measured" (words), "values", "met" (True, False or None: not run or the
+    quick version)}} from the cells ``table``."""
     out = {}
-    lq = "last_quarter_mean_abs_cross_track"
     for path in ("circle", "sine"):
-        rows = [r for r in records if r["path"] == path and r["case"] == "nominal" and r["status"] == "completed"
-                and r[lq] is not None]
+        rows = [c for c in table if c["path"] == path and c["case"] == "nominal" and _median(c) is not None]
         if not rows:
             out[path] = {"criterion": TARGETS[path], "measured": "not run", "values": {}, "met": None}
             continue
-        best = min(rows, key=lambda r: r[lq])
-        out[path] = {"criterion": TARGETS[path],
-                     "measured": f"best: {best['law']}, {best[lq] * 1000:.3g} mm",
-                     "values": {r["law"]: r[lq] for r in rows}, "met": bool(best[lq] <= 0.01)}
-    ilos = _find(records, path="straight", case="incline", law="ilos-pd")
-    los = _find(records, path="straight", case="incline", law="lookahead-pd")
-    if ilos is None or los is None or ilos[lq] is None or los[lq] is None:
+        ok = [c for c in rows if c["saturation_ok"]]
+        best_all = min(rows, key=_median)
+        words = []
+        met = None
+        if ok:
+            best = min(ok, key=_median)
+            words.append(f"best qualifying: {best['law']}, median {_mm(_median(best))}")
+            met = bool(_median(best) <= 0.01)
+        else:
+            words.append("no law qualifies")
+            met = False
+        if not best_all["saturation_ok"]:
+            words.append(f"{best_all['law']} keeps {_mm(_median(best_all))} but does not qualify ({_sat(best_all)})")
+        out[path] = {"criterion": TARGETS[path], "measured": "; ".join(words),
+                     "values": {c["law"]: {"median": _median(c), "saturation_ok": c["saturation_ok"]} for c in rows},
+                     "met": met}
+    ilos = find_cell(table, "ilos-pd", "straight", "incline")
+    los = find_cell(table, "lookahead-pd", "straight", "incline")
+    if _median(ilos) is None or _median(los) is None:
         out["incline"] = {"criterion": TARGETS["incline"], "measured": "not run", "values": {}, "met": None}
     else:
         out["incline"] = {"criterion": TARGETS["incline"],
-                          "measured": f"ilos-pd {ilos[lq] * 1000:.3g} mm, lookahead-pd {los[lq] * 1000:.3g} mm",
-                          "values": {"ilos-pd": ilos[lq], "lookahead-pd": los[lq]},
-                          "met": bool(ilos[lq] <= 0.005 and los[lq] >= 0.02)}
+                          "measured": f"ilos-pd median {_mm(_median(ilos))} ({_sat(ilos)}), lookahead-pd median "
+                                      f"{_mm(_median(los))}",
+                          "values": {"ilos-pd": _median(ilos), "lookahead-pd": _median(los)},
+                          "met": bool(_median(ilos) <= 0.005 and ilos["saturation_ok"] and _median(los) >= 0.02)}
     parts, met, values = [], True, {}
     for path in ("straight", "slope"):
-        r = _find(records, path=path, case="nominal", law="cascaded")
-        if r is None:
+        c = find_cell(table, "cascaded-theorem", path, "nominal")
+        if c is None or _median(c) is None:
             met = None
             continue
-        t5 = r["time_to_5cm"]
-        ok = r["status"] == "completed" and t5 is not None and t5 < 0.75 * duration and r[lq] is not None \
-            and r[lq] < 0.01
-        values[path] = {"time_to_5cm": t5, lq: r[lq]}
-        parts.append(f"{path}: |e| < 5 cm from t = {t5:.3g} s, mean {r[lq] * 1000:.3g} mm" if t5 is not None
-                     else f"{path}: never within 5 cm ({r['status']})")
+        t5 = c["stats"]["time_to_5cm"]["median"]
+        values[path] = {"success_rate": c["success_rate"], "median": _median(c), "time_to_5cm_median": t5}
+        parts.append(f"{path}: {100 * c['success_rate']:.0f} % of runs succeed, median t(|e| < 5 cm) "
+                     + ("—" if t5 is None else f"{t5:.3g} s") + f", median {_mm(_median(c))}")
+        ok = c["success_rate"] == 1.0 and _median(c) < 0.01 and c["saturation_ok"]
         met = met and ok if met is not None else None
+        outside = find_cell(table, "cascaded", path, "nominal")
+        if outside is not None and _median(outside) is not None:
+            parts[-1] += (f" (cascaded at Δ = 0.25 m, outside the hypothesis: {100 * outside['success_rate']:.0f} %, "
+                          f"median {_mm(_median(outside))})")
     out["cascaded"] = {"criterion": TARGETS["cascaded"], "measured": "; ".join(parts) or "not run",
                        "values": values, "met": met}
+    if quick:
+        for t in out.values():
+            t["met"] = None
+            t["measured"] = "not judged (quick version: the numbers mean nothing): " + t["measured"]
     return out
 
 
 #: the gains of the sensitivity runs: cascaded-ilos on the sine with (Delta [m], k_theta [1/s^2])
-SENSITIVITY = ((0.25, 30.0), (0.35, 30.0), (0.35, 60.0), (0.5, 30.0), (0.5, 60.0))
+SENSITIVITY = ((0.25, 30.0), (0.25, 60.0), (0.35, 30.0), (0.35, 60.0), (0.5, 30.0), (0.5, 60.0))
 
 
 def diagnostic_runs(quick: bool):
     """(id, kind, scenario keys) of the diagnostic runs: the constant offsets (straight path), the cascaded
-    law with the source's gait-mean feed-forward (straight path), and the gain sensitivity of
+    law with the source's gait-mean feed-forward and without it (straight path), and the gain sensitivity of
     ``cascaded-ilos`` on the sine (not in the quick version)."""
     duration = 10.0 if quick else DIAGNOSTIC_DURATION
     offsets = DIAGNOSTIC_OFFSETS[:1] if quick else DIAGNOSTIC_OFFSETS
     runs = [(f"diag-offset{phi:+g}", "offset", {"path": "straight", "heading": "constant", "heading.phi0": phi,
                                                 "duration": duration}) for phi in offsets]
-    runs.append(("diag-cascaded-gait-mean", "gait_mean",
-                 {"path": "straight", "heading": "cascaded", "heading.cancel_gait_mean": True, "guidance": "los",
-                  "guidance.feedforward": False, "duration": 10.0 if quick else 200.0}))
+    for kind, cancel in (("gait_mean", True), ("plain", False)):
+        runs.append((f"diag-cascaded-{kind.replace('_', '-')}", kind,
+                     {"path": "straight", "heading": "cascaded", "heading.cancel_gait_mean": cancel,
+                      "guidance": "los", "guidance.feedforward": False, "duration": 10.0 if quick else 200.0}))
     if not quick:
         for delta, k in SENSITIVITY:
             runs.append((f"diag-sine-ilos-D{delta:g}-k{k:g}", "sensitivity",
