@@ -45,9 +45,11 @@ Departures from the source, each a documented choice of this project:
 * The source's Delta bound (stated with X, Y of v_n' = X theta_bar' + Y v_n) could not be read; X and Y
   of co_model.m's ``dyn815`` are in ``controllers.averaged.AveragedModel`` for reference.
 
-Gains: k_theta = 60 1/s^2 puts the averaged model's heading error roots at about -0.8 and -78 1/s for the
-paper's robot (lambda_1 = 79 1/s): the heading follows theta_ref about 3 times faster than the LOS loop
-(U / Delta = 0.36 1/s at Delta = 0.25 m) and still below the gait's 1.26 rad/s. It was chosen with the LOS
+Gains: k_theta = 60 1/s^2 puts the averaged model's heading error roots, s^2 + lambda_1 s + k_theta = 0,
+at -0.764 and -78.5 1/s for the paper's robot (lambda_1 = 79.29 1/s): the slow root is 2.0 times the LOS
+loop's rate v_bar / Delta = 0.377 1/s (v_bar = 0.0943 m/s, Delta = 0.25 m; 2.1 times U / Delta = 0.36 1/s
+at the measured U ~ 0.09 m/s) and below the gait's 1.26 rad/s. At Delta = 2.24 m (the benchmark's
+``cascaded-theorem``) it is 18 times the LOS loop's rate. It was chosen with the LOS
 gains from 200 s runs (k_theta in {15, 30, 60, 90}); co_model.m's k_theta = 0.05 belongs to its own
 lambda_1 = 0.5 1/s. The filter keeps co_model.m's omega_f = 2 pi / 4 s, zeta_f = 1.
 """

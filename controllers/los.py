@@ -7,7 +7,7 @@ point as the paper's (57)-(58) do:
 ``PathTangentialLOS`` (``"los"``): the LOS steering law of Breivik and Fossen ("Path following of straight
 lines and circles for marine surface vessels", IFAC CAMS 2004; "Principles of guidance-based path
 following in 2D and 3D", CDC 2005), with the closest point as the path particle (the along-track error
-is then zero), as cybergalactic/MSS GNC/LOSchi.m and ALOSpsiHermite.m compute it::
+is then zero), as cybergalactic/MSS GNC/LOSchi.m computes it::
 
     theta_d = chi_p(gamma*) - atan(e / Delta)                                  chi_p = path tangent angle
 
@@ -18,15 +18,26 @@ implemented in albertomors/snekloc co_model.m: theta_ref = -atan(p_y / Delta) fo
     theta_d' = kappa(gamma*) s',   s' = (p' . t) / (1 - kappa e)   (Serret-Frenet: the closest point's speed)
 
 (kappa the path's signed curvature, t its unit tangent), which a heading law with feed-forward (e.g.
-``"cascaded"``) uses to turn with the path instead of lagging behind it. The derivative of the
--atan(e/Delta) term is not fed forward (it follows the CM's undulation at the gait's frequency);
-theta_d'' is not given (NaN).
+``"cascaded"``) uses to turn with the path instead of lagging behind it. The rate given is its
+first-order low-pass (``filtered_rate``)::
+
+    T_r r_f' + r_f = r,   r = kappa s':   r_f[k] = a r_f[k-1] + (1 - a) r[k],  a = exp(-h / T_r),  r_f[0] = r[0]
+
+with T_r = ``rate_time_constant`` (0: unfiltered). s' comes from the instantaneous CM velocity, which
+oscillates with the gait; the cascaded source law only ever feeds a filtered reference rate (its
+third-order reference filter). Unfiltered, cascaded-ilos on the sine (200 s, the paper's start) keeps
+5.07 mm but with phi0 saturated 9 % of the last quarter and steady torque peaks of 4.1 N m; with
+T_r = 0.5, 1, 2.5, 5 s: 7.07, 10.6, 11.3, 15.4 mm with phi0 saturated 0.8, 0, 0, 0 % and peaks of 0.99,
+0.66, 0.57, 0.57 N m (on the circle 5.7, 5.7, 5.2, 5.2 mm, never saturated). T_r = 1 s is the smallest
+of these with phi0 never saturated there. The derivative of the -atan(e/Delta) term is not fed forward
+(it follows the CM's undulation at the gait's frequency); theta_d'' is not given (NaN).
 
 ``IntegralLOS`` (``"ilos"``): the integral LOS of Børhaug, Pavlov and Pettersen ("Integral LOS control for
 path following of underactuated marine surface vessels in the presence of constant ocean currents",
 CDC 2008), as written in cybergalactic/MSS GNC/ILOSpsi.m and used for snake robots by Kelasidi et al.
-(IEEE T-RO 33(3), 2017), on the path's tangent (for curved paths as Lekkas and Fossen, IEEE TCST 22(6),
-2014, do, whose own equations could not be read here)::
+(IEEE T-RO 33(3), 2017), here on the tangent at the closest point of any path (this project's use on
+curved paths; Lekkas and Fossen's curved-path ILOS, IEEE TCST 22(6), 2014, MSS GNC/ILOSchi.m, is a
+different, course-based law and is not this one)::
 
     theta_d    = chi_p(gamma*) - atan((e + sigma e_int) / Delta)
     e_int[k+1] = e_int[k] + h Delta e / (Delta^2 + (e + sigma e_int[k])^2)     h: the control period

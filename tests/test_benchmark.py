@@ -197,3 +197,20 @@ def test_the_committed_report_is_the_committed_benchmark_rendered():
     assert doc.read_text() == report.render(results, "benchmark")
     for path in results["paths"]:
         assert (ROOT / "docs" / "benchmark" / f"{path}.png").is_file()
+
+
+def test_the_runs_go_through_the_sweep_engines_local_pool_with_the_same_records(tmp_path):
+    """Two short runs on the sweep engine's local pool give the records the benchmark's own pool gives."""
+    from snake_mj.benchmark import runner
+    from snake_mj.benchmark.dispatch import run_on_engine
+
+    runs = [r for r in suite.plan(quick=True, seeds=1, duration=0.5) if r.path == "circle"][:2]
+    tasks = [runner.task(r.id, r.law.name, r.path, r.case.name, r.scenario, tmp_path, False, r.start) for r in runs]
+    seen = []
+    got = run_on_engine(tasks, "local", 2, lambda done, total, res: seen.append((done, total)))
+    want = [runner.run_one(t) for t in tasks]
+    assert sorted(seen) == [(1, 2), (2, 2)]
+    for a, b in zip(got, want):
+        a, b = dict(a["record"]), dict(b["record"])
+        a.pop("wall_time"), b.pop("wall_time")
+        assert a == b
