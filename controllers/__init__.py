@@ -5,8 +5,9 @@
 * ``paths``: desired paths p_d(gamma) (eq. 56): slope, straight, circle, sine; ``waypoints``: a polyline
   with its corners blended by arcs.
 * ``guidance``: guidance laws for theta_d (eqs. 57-58): look-ahead and constant-rate line of sight.
-* ``los``: path-tangential line of sight with the path's curvature fed forward (Breivik and Fossen) and
-  integral LOS (Børhaug, Pavlov and Pettersen).
+* ``los``: path-tangential line of sight with the path's curvature fed forward (Breivik and Fossen),
+  integral LOS (Børhaug, Pavlov and Pettersen), adaptive LOS (Fossen) and the course-based integral LOS
+  of Lekkas and Fossen.
 * ``heading``: heading laws for the offset phi0: the paper's (eqs. 32, 34, 37, 40), a saturated PD, zero
   and constant offsets.
 * ``cascaded``: the heading law of Liljebäck, Haugstuen and Pettersen's cascaded controller, on the
@@ -28,13 +29,13 @@ from .heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSing
                                  make_heading_law, wrap_angle)
 from .parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
                                register, registered)
-from .los import IntegralLOS, PathTangentialLOS
+from .los import AdaptiveLOS, CourseILOS, IntegralLOS, PathTangentialLOS
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
 from .pfl import PFLTerms, pfl_terms
 from .waypoints import Waypoints
 
-__all__ = ["AveragedModel", "CascadedHeading", "IntegralLOS", "PathTangentialLOS", "averaged_model",
+__all__ = ["AdaptiveLOS", "AveragedModel", "CascadedHeading", "CourseILOS", "IntegralLOS", "PathTangentialLOS", "averaged_model",
            "KINDS", "Circle", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
            "HeadingLawSingular", "JointGains", "Lookahead", "Offset", "PFLTerms", "Param", "Part",

@@ -37,7 +37,7 @@ path following of underactuated marine surface vessels in the presence of consta
 CDC 2008), as written in cybergalactic/MSS GNC/ILOSpsi.m and used for snake robots by Kelasidi et al.
 (IEEE T-RO 33(3), 2017), here on the tangent at the closest point of any path (this project's use on
 curved paths; Lekkas and Fossen's curved-path ILOS, IEEE TCST 22(6), 2014, MSS GNC/ILOSchi.m, is a
-different, course-based law and is not this one)::
+different, course-based law, ``CourseILOS`` below)::
 
     theta_d    = chi_p(gamma*) - atan((e + sigma e_int) / Delta)
     e_int[k+1] = e_int[k] + h Delta e / (Delta^2 + (e + sigma e_int[k])^2)     h: the control period
@@ -65,7 +65,8 @@ from dataclasses import dataclass
 from .guidance import Guidance, GuidanceContext, GuidanceOut
 from .parts import param, register
 
-__all__ = ["IntegralLOS", "PathTangentialLOS", "RATE_TIME_CONSTANT", "filtered_rate", "tangent_feedforward"]
+__all__ = ["AdaptiveLOS", "CourseILOS", "IntegralLOS", "PathTangentialLOS", "RATE_TIME_CONSTANT", "filtered_rate",
+           "tangent_feedforward"]
 
 #: default time constant T_r [s] of the first-order low-pass on the fed-forward rate (module docstring)
 RATE_TIME_CONSTANT = 1.0
@@ -151,5 +152,84 @@ class IntegralLOS(Guidance):
         z = e + self.sigma * mem[0]
         theta_d = chi_p - math.atan(z / delta)
         mem[0] += ctx.control_period * delta * e / (delta * delta + z * z)
+        return GuidanceOut(theta_d=theta_d, gamma=ctx.gamma_closest,
+                           theta_d_dot=rate if self.feedforward else math.nan)
+
+
+@register
+@dataclass(frozen=True)
+class AdaptiveLOS(Guidance):
+    """Adaptive LOS theta_d = chi_p(gamma*) - beta_hat - atan(e / Delta) (Fossen, IEEE TCST 2023).
+
+    beta_hat[k+1] = beta_hat[k] + h gamma Delta e / sqrt(Delta^2 + e^2) (forward Euler), beta_hat(0) = 0: the
+    estimate of the crab angle a constant side force needs; at an equilibrium beta_hat' = 0 forces e = 0.
+    As cybergalactic/MSS GNC/ALOSpsi.m writes it (there for waypoint lines in NED; here on the tangent at
+    the closest point of any path, with this project's sign of e, which leaves the form unchanged). The
+    gain: with the heading following theta_d at speed U, the linearised loop is
+    e'' + (U/Delta) e' + U gamma e = 0, the same as ``ilos``'s for gamma = sigma / Delta^2: the default
+    0.32 1/(m s) is ``ilos``'s 0.02 m/s at Delta = 0.25 m, not tuned on its own. ``feedforward`` adds the
+    low-passed theta_d' = kappa s' of ``"los"``."""
+
+    distance: float = param(0.25, "m", "look-ahead distance Delta", gt=0.0, eq="Fossen 2023")
+    gamma: float = param(0.32, "1/(m s)", "adaptation gain", gt=0.0, eq="Fossen 2023 (ALOSpsi.m gamma)")
+    feedforward: bool = param(False, "-", "give theta_d' = kappa s' (the path's turn) to the heading law")
+    rate_time_constant: float = param(RATE_TIME_CONSTANT, "s", "time constant T_r of the low-pass on the "
+                                      "fed-forward theta_d' (0: none)", ge=0.0)
+
+    name = "alos"
+    c_kernel = "alos"
+
+    def init(self, setup) -> list:
+        """[beta_hat, r_f, started] = [0, 0, 0]."""
+        return [0.0, 0.0, 0.0]
+
+    def __call__(self, ctx: GuidanceContext, mem: list) -> GuidanceOut:
+        chi_p, rate = tangent_feedforward(ctx)
+        rate = filtered_rate(mem, 1, rate, self.rate_time_constant, ctx.control_period)
+        e, delta = ctx.cross_track, self.distance
+        theta_d = chi_p - mem[0] - math.atan(e / delta)
+        mem[0] += ctx.control_period * self.gamma * delta * e / math.sqrt(delta * delta + e * e)
+        return GuidanceOut(theta_d=theta_d, gamma=ctx.gamma_closest,
+                           theta_d_dot=rate if self.feedforward else math.nan)
+
+
+@register
+@dataclass(frozen=True)
+class CourseILOS(Guidance):
+    """Lekkas and Fossen's integral LOS for the course, chi_d = chi_p(gamma*) - atan((e + kappa y_int) / Delta).
+
+    y_int[k+1] = y_int[k] + h U e / sqrt(Delta^2 + (e + kappa y_int[k])^2), U = |p'| the CM's measured speed
+    (A. M. Lekkas, T. I. Fossen, "Integral LOS path following for curved paths based on a monotone cubic
+    Hermite spline parametrization", IEEE TCST 22(6), 2014, as cybergalactic/MSS GNC/ILOSchi.m writes it;
+    the paper's own text was not read). It differs from Børhaug et al.'s ``ilos`` in the integrator's rate
+    (U e / sqrt(...) instead of Delta e / (...)) and in commanding the course, the direction of the CM's
+    velocity, not the heading: the snake has no course loop, so theta_d = chi_d is given to the heading law
+    as it is (the heading differs from the course by the sideslip, which the integral absorbs like any
+    other constant bias). The gain: the linearised integral term is kappa U / Delta^2 e, ``ilos``'s
+    sigma / Delta^2 e for kappa = sigma / U: the default 0.22 is ``ilos``'s 0.02 m/s at U = 0.09 m/s, not
+    tuned on its own. ``feedforward`` adds the low-passed theta_d' = kappa_path s' of ``"los"``."""
+
+    distance: float = param(0.25, "m", "look-ahead distance Delta", gt=0.0, eq="Lekkas & Fossen 2014")
+    kappa: float = param(0.22, "-", "integral gain (kappa of ILOSchi.m, K_i = kappa / Delta)", gt=0.0,
+                         eq="Lekkas & Fossen 2014")
+    feedforward: bool = param(False, "-", "give theta_d' = kappa s' (the path's turn) to the heading law")
+    rate_time_constant: float = param(RATE_TIME_CONSTANT, "s", "time constant T_r of the low-pass on the "
+                                      "fed-forward theta_d' (0: none)", ge=0.0)
+
+    name = "course-ilos"
+    c_kernel = "course_ilos"
+
+    def init(self, setup) -> list:
+        """[y_int, r_f, started] = [0, 0, 0]."""
+        return [0.0, 0.0, 0.0]
+
+    def __call__(self, ctx: GuidanceContext, mem: list) -> GuidanceOut:
+        chi_p, rate = tangent_feedforward(ctx)
+        rate = filtered_rate(mem, 1, rate, self.rate_time_constant, ctx.control_period)
+        e, delta = ctx.cross_track, self.distance
+        z = e + self.kappa * mem[0]
+        theta_d = chi_p - math.atan(z / delta)
+        speed = math.hypot(ctx.cm_velocity[0], ctx.cm_velocity[1])
+        mem[0] += ctx.control_period * speed * e / math.sqrt(delta * delta + z * z)
         return GuidanceOut(theta_d=theta_d, gamma=ctx.gamma_closest,
                            theta_d_dot=rate if self.feedforward else math.nan)

@@ -5,7 +5,7 @@
 //   paths     slope, straight, circle, sine          controllers/paths.py
 //             waypoints                              controllers/waypoints.py
 //   guidance  lookahead, rate                        controllers/guidance.py
-//             los, ilos                              controllers/los.py
+//             los, ilos, alos, course_ilos           controllers/los.py
 //   heading   zero, constant, pd                     controllers/heading.py
 //             cascaded                               controllers/cascaded.py
 //   gait      serpenoid                              controllers/gait.py
@@ -681,6 +681,39 @@ static int ilos_eval(const double* p, int np, double* mem, const snake_path* pat
   return guidance_out(out, chi_p - atan(z / delta), in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
 }
 
+// alos: theta_d = chi_p - beta_hat - atan(e / Delta), beta_hat += h gamma Delta e / sqrt(Delta^2 + e^2);
+// params (distance, gamma, feedforward, rate_time_constant); mem (beta_hat, r_f, started)
+static int alos_check(const double* p, int np) { return ilos_check(p, np); }
+static int alos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
+                     double* out) {
+  (void)np;
+  double chi_p, rate;
+  int code = tangent_feedforward(path, in, &chi_p, &rate);
+  if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
+  const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
+  const double theta_d = chi_p - mem[0] - atan(e / delta);
+  mem[0] += in[GIN_CONTROL_PERIOD_AT] * p[1] * delta * e / sqrt(delta * delta + e * e);
+  return guidance_out(out, theta_d, in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
+}
+
+// course_ilos: theta_d = chi_p - atan((e + kappa y_int) / Delta),
+// y_int += h |p'| e / sqrt(Delta^2 + (e + kappa y_int)^2); params (distance, kappa, feedforward,
+// rate_time_constant); mem (y_int, r_f, started)
+static int course_ilos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
+                            double* out) {
+  (void)np;
+  double chi_p, rate;
+  int code = tangent_feedforward(path, in, &chi_p, &rate);
+  if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
+  const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
+  const double z = e + p[1] * mem[0];
+  const double speed = hypot(in[GIN_CM_VELOCITY_AT], in[GIN_CM_VELOCITY_AT + 1]);
+  mem[0] += in[GIN_CONTROL_PERIOD_AT] * speed * e / sqrt(delta * delta + z * z);
+  return guidance_out(out, chi_p - atan(z / delta), in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
+}
+
 // =============================================================================== heading laws
 static int zero_check(const double* p, int np) {
   (void)p;
@@ -856,6 +889,8 @@ const snake_guidance_kernel SNAKE_GUIDANCES[] = {
     {"rate", rate_check, no_memory, no_init, rate_eval},
     {"los", los_check, los_memory, no_init, los_eval},
     {"ilos", ilos_check, ilos_memory, no_init, ilos_eval},
+    {"alos", alos_check, ilos_memory, no_init, alos_eval},
+    {"course_ilos", ilos_check, ilos_memory, no_init, course_ilos_eval},
 };
 const int SNAKE_NGUIDANCES = sizeof(SNAKE_GUIDANCES) / sizeof(SNAKE_GUIDANCES[0]);
 

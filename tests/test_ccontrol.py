@@ -14,7 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from snake_mj.controllers import (CascadedHeading, ConstantRate, GaitController, Guidance, GuidanceOut, HeadingLaw,
+from snake_mj.controllers import (AdaptiveLOS, CascadedHeading, ConstantRate, CourseILOS, GaitController, Guidance,
+                                  GuidanceOut, HeadingLaw,
                          IntegralLOS, JointGains, Lookahead, Offset, PaperHeadingLaw, PathFollowingController,
                          PathTangentialLOS, SaturatedHeadingPD, Serpenoid, ZeroOffset, param)
 from snake_mj.controllers.gait import Gait
@@ -121,6 +122,10 @@ CONTROLLERS = {
         Waypoints(points=((-1.0, -1.0), (2.0, 0.5), (3.0, 3.0), (0.0, 4.0)), radius=0.8), CascadedHeading(),
         guidance=IntegralLOS(sigma=0.04, feedforward=True)),
     "waypoints-pd": lambda: PathFollowingController(Waypoints()),
+    "sine-alos-cascaded": lambda: PathFollowingController(Sine(), CascadedHeading(),
+                                                          guidance=AdaptiveLOS(gamma=0.5, feedforward=True)),
+    "circle-course-ilos-pd": lambda: PathFollowingController(
+        Circle(radius=1.5), guidance=CourseILOS(kappa=0.4, feedforward=True, rate_time_constant=0.3)),
     "gait-cascaded": lambda: PathFollowingController(None, CascadedHeading(cancel_gait_mean=True, lambda_1=80.0,
                                                                            lambda_2=300.0)),
 }
@@ -208,7 +213,8 @@ def test_circle_keeps_counting_revolutions_like_python(rng):
     ("py-path", "native", 2.0), ("circle-los-cascaded", "native", 3.0), ("sine-ilos-pd", "native", 2.0),
     ("straight-ilos-cascaded", "native", 2.0), ("slope-los-filtered", "native", 2.0),
     ("py-path-los", "native", 1.0), ("waypoints-ilos-cascaded", "native", 3.0), ("waypoints-pd", "native", 1.0),
-    ("gait-cascaded", "native", 1.0)])
+    ("gait-cascaded", "native", 1.0), ("sine-alos-cascaded", "native", 2.0),
+    ("circle-course-ilos-pd", "native", 2.0)])
 def test_closed_loop_equals_python(name, friction, duration):
     """Whole runs agree to 1e-9 with the Python controller (same loop, same friction mode)."""
     params = SnakeParams(mu_n=0.2) if name == "slope-pd-kd" else SnakeParams()

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy.signal import StateSpace, lsim
 
-from snake_mj.controllers import (CascadedHeading, GaitController, GuidanceContext, IntegralLOS, PathTangentialLOS,
-                         Serpenoid, averaged_model)
+from snake_mj.controllers import (AdaptiveLOS, CascadedHeading, CourseILOS, GaitController, GuidanceContext,
+                                  IntegralLOS, PathTangentialLOS, Serpenoid, averaged_model)
 from snake_mj.controllers.cascaded import reference_filter_matrices
 from snake_mj.controllers.paths import Circle, Straight
 from snake_mj import SnakeParams, SnakeState, native, simulate
@@ -35,14 +35,14 @@ def _ctx(path, cm, velocity, t=0.0, dt=1e-3):
 
 def _unicycle(guidance, drift: float, speed: float = 0.09, duration: float = 400.0, dt: float = 0.05):
     """A point moving at ``speed`` along theta_d exactly, pushed sideways (-y) at ``drift`` m/s, on the x
-    axis from 1 m to its left; returns the cross-track error at the end and its largest value over the
+    axis from 1 m to its left (the law sees the previous step's velocity); returns the cross-track error at the end and its largest value over the
     last quarter."""
     path = Straight()
     mem = guidance.init(None)
     p = np.array([0.0, 1.0])
     es = []
+    v = np.array([speed, 0.0])          # the previous step's velocity (course-ILOS integrates at |p'|)
     for k in range(int(duration / dt)):
-        v = np.zeros(2)
         ctx = _ctx(path, p, v, k * dt, dt)
         theta = guidance(ctx, mem).theta_d
         v = speed * np.array([math.cos(theta), math.sin(theta)]) + [0.0, -drift]
@@ -61,6 +61,43 @@ def test_ilos_removes_the_steady_offset_of_a_constant_side_force_where_los_keeps
     assert e_los == pytest.approx(-0.25 * math.tan(crab), rel=1e-3)      # 14 mm downhill, to 1e-6
     e_ilos, worst = _unicycle(IntegralLOS(), drift, speed)
     assert abs(e_ilos) < 1e-4 and worst < 1e-3                          # measured 3e-6, 1.5e-4 m
+
+
+@pytest.mark.parametrize("law", [AdaptiveLOS(), CourseILOS()])
+def test_alos_and_course_ilos_remove_the_steady_offset_of_a_constant_side_force(law):
+    """The same kinematic check as ILOS's: with perfect heading tracking and a constant side drift, the
+    adaptive and the course-based integral laws settle at e = 0 where LOS keeps Delta tan(crab)."""
+    e_end, worst = _unicycle(law, 0.005, 0.09)
+    assert abs(e_end) < 1e-4 and worst < 1e-3
+
+
+def test_alos_is_the_discrete_law_of_alospsi():
+    """theta_d = chi_p - beta_hat - atan(e / Delta), beta_hat += h gamma Delta e / sqrt(Delta^2 + e^2)."""
+    law = AdaptiveLOS(distance=0.4, gamma=0.5)
+    path = Straight(direction=(1.0, 1.0))
+    mem = [0.1, 0.0, 0.0]
+    ctx = _ctx(path, (1.0, 0.3), (0.0, 0.0), dt=2e-3)
+    out = law(ctx, mem)
+    e = ctx.cross_track
+    assert e == pytest.approx((0.3 - 1.0) / math.sqrt(2), abs=1e-15)     # left of the line y = x: e < 0 here
+    assert out.theta_d == pytest.approx(math.pi / 4 - 0.1 - math.atan(e / 0.4), abs=1e-15)
+    assert mem[0] == pytest.approx(0.1 + 2e-3 * 0.5 * 0.4 * e / math.sqrt(0.16 + e * e), abs=1e-15)
+    assert math.isnan(out.theta_d_dot)
+
+
+def test_course_ilos_is_the_discrete_law_of_iloschi():
+    """chi_d = chi_p - atan((e + kappa y_int) / Delta), y_int += h U e / sqrt(Delta^2 + (e + kappa y_int)^2),
+    U the CM's speed: unlike Børhaug et al.'s, the integrator runs at the speed and stops when the CM does."""
+    law = CourseILOS(distance=0.4, kappa=0.3)
+    path = Straight(direction=(1.0, 1.0))
+    for velocity in ((0.06, 0.08), (0.0, 0.0)):
+        mem = [0.2, 0.0, 0.0]
+        ctx = _ctx(path, (1.0, 0.3), velocity, dt=2e-3)
+        out = law(ctx, mem)
+        e, z = ctx.cross_track, ctx.cross_track + 0.3 * 0.2
+        assert out.theta_d == pytest.approx(math.pi / 4 - math.atan(z / 0.4), abs=1e-15)
+        u = math.hypot(*velocity)
+        assert mem[0] == pytest.approx(0.2 + 2e-3 * u * e / math.sqrt(0.16 + z * z), abs=1e-15)
 
 
 def test_ilos_integrator_is_the_discrete_law_of_ilospsi():

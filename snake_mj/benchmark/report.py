@@ -41,6 +41,15 @@ Børhaug, Pavlov and Pettersen (CDC 2008) as written in cybergalactic/MSS `GNC/I
 CDC paper's own text was not read), used for snake robots by Kelasidi et al. (IEEE T-RO 2017, abstract
 read only); the same PD heading law (`controllers/los.py`).
 
+**`alos-pd`**: adaptive LOS, θ_d = χ_p(γ*) − β̂ − atan(e/Δ), β̂[k+1] = β̂[k] + h γ Δ e/√(Δ² + e²), of Fossen
+(IEEE TCST 2023) as written in cybergalactic/MSS `GNC/ALOSpsi.m`, with γ = 0.32 1/(m s) (σ/Δ² of `ilos`: the
+same linearised loop), and the PD heading law.
+
+**`course-ilos-pd`**: Lekkas and Fossen's integral LOS (IEEE TCST 22(6), 2014, as MSS `GNC/ILOSchi.m`; the
+paper's text was not read), χ_d = χ_p(γ*) − atan((e + κ y_int)/Δ), y_int[k+1] = y_int[k] + h U e/√(Δ² + (e +
+κ y_int)²) with U = |p'|, κ = 0.22 (the same linearised loop as `ilos` at U = 0.09 m/s); the course command
+is given to the PD heading law as θ_d (the snake has no course loop).
+
 **`cascaded`**: Liljebäck, Haugstuen and Pettersen (IEEE TCST 20(1), 2012; only the abstract could be
 read). The law is taken from the third-party MATLAB implementation albertomors/snekloc `MATLAB/co_model.m`
 (`casc_heading`, `ref_filter`, `dyn635`, `dyn815`; it cites the book's eqs. 6.35, 7.25, 8.15): the
@@ -68,7 +77,7 @@ a filtered reference rate; r from the instantaneous CM velocity oscillates with 
 **`cascaded-ilos`**: the cascaded heading law with Børhaug et al.'s integral LOS (above) on the path's
 tangent at the closest point, with the same low-passed feed-forward. This use of the integral law on
 curved paths is this project's; Lekkas and Fossen's curved-path ILOS (IEEE TCST 22(6), 2014; MSS
-`GNC/ILOSchi.m`) is a different, course-based law and is not implemented here. **`cascaded-ilos-raw`**: the
+`GNC/ILOSchi.m`) is a different, course-based law (`course-ilos-pd` above). **`cascaded-ilos-raw`**: the
 same with T_r = 0 (the feed-forward unfiltered), to show what the filter changes.
 """
 
@@ -279,8 +288,8 @@ def render(data: dict, figures: str = "benchmark") -> str:
     a("")
     a("Not in this benchmark: seeded sensor noise on the CM and heading the controller sees (the loop has no "
       "sensor model to draw it in); held-out tuning of each law's gains (the gains below were chosen on these "
-      "paths, see Gains); a PD law with the curvature feed-forward and a retuned PD; adaptive LOS (Fossen, IEEE "
-      "TCST 2023) and Lekkas and Fossen's curved-path ILOS; and the virtual holonomic constraint law of Rezapour "
+      "paths, see Gains); a PD law with the curvature feed-forward and a retuned PD; and the virtual holonomic "
+      "constraint law of Rezapour "
       "et al. (Robotics and Biomimetics 1:3, 2014; only its abstract and introduction could be read here).")
     a("")
     a("Metrics (`snake_mj.metrics`), the steady state being the last quarter of each run (the last "

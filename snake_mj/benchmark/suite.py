@@ -101,8 +101,16 @@ LAWS = (
     Law("ilos-pd", "integral LOS + saturated PD on φ0",
         {"heading": "pd", "guidance": "ilos"},
         "integral LOS of Børhaug, Pavlov, Pettersen, CDC 2008 (as cybergalactic/MSS GNC/ILOSpsi.m), on the "
-        "tangent at the closest point of a curved path (this project's use, not Lekkas and Fossen's law); "
+        "tangent at the closest point of a curved path (this project's use; Lekkas and Fossen's law is course-ilos-pd); "
         "Kelasidi et al., IEEE T-RO 2017 for snake robots"),
+    Law("alos-pd", "adaptive LOS + saturated PD on φ0",
+        {"heading": "pd", "guidance": "alos"},
+        "adaptive LOS of Fossen, IEEE TCST 2023 (as cybergalactic/MSS GNC/ALOSpsi.m), on the tangent at the "
+        "closest point; its gain the same linearised loop as ilos-pd's"),
+    Law("course-ilos-pd", "Lekkas and Fossen's course-based integral LOS + saturated PD on φ0",
+        {"heading": "pd", "guidance": "course-ilos"},
+        "Lekkas and Fossen, IEEE TCST 2014 (as cybergalactic/MSS GNC/ILOSchi.m); the course command given to the "
+        "heading law; its gain the same linearised loop as ilos-pd's"),
     Law("cascaded", "cascaded: LOS + reference filter + averaged-model heading law, Δ = 0.25 m",
         {"heading": "cascaded", "guidance": "los", "guidance.feedforward": False},
         "Liljebäck, Haugstuen, Pettersen, IEEE TCST 2012 (law as albertomors/snekloc co_model.m); Δ below the "
