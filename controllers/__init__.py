@@ -10,6 +10,7 @@
   of Lekkas and Fossen.
 * ``heading``: heading laws for the offset phi0: the paper's (eqs. 32, 34, 37, 40), a saturated PD, zero
   and constant offsets.
+* ``pdff``: the saturated PD offset law with the guidance's theta_d' fed forward through the averaged model.
 * ``cascaded``: the heading law of Liljebäck, Haugstuen and Pettersen's cascaded controller, on the
   averaged model whose constants ``averaged`` computes from the robot and the gait.
 * ``gait``: the serpenoid reference (eq. 28) and the joint PD law (eq. 29).
@@ -30,12 +31,13 @@ from .heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSing
 from .parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
                                register, registered)
 from .los import AdaptiveLOS, CourseILOS, IntegralLOS, PathTangentialLOS
+from .pdff import FeedforwardPD
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
 from .pfl import PFLTerms, pfl_terms
 from .waypoints import Waypoints
 
-__all__ = ["AdaptiveLOS", "AveragedModel", "CascadedHeading", "CourseILOS", "IntegralLOS", "PathTangentialLOS", "averaged_model",
+__all__ = ["AdaptiveLOS", "AveragedModel", "CascadedHeading", "CourseILOS", "FeedforwardPD", "IntegralLOS", "PathTangentialLOS", "averaged_model",
            "KINDS", "Circle", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
            "HeadingLawSingular", "JointGains", "Lookahead", "Offset", "PFLTerms", "Param", "Part",

@@ -7,6 +7,7 @@
 //   guidance  lookahead, rate                        controllers/guidance.py
 //             los, ilos, alos, course_ilos           controllers/los.py
 //   heading   zero, constant, pd                     controllers/heading.py
+//             pd_ff                                  controllers/pdff.py
 //             cascaded                               controllers/cascaded.py
 //   gait      serpenoid                              controllers/gait.py
 //
@@ -762,6 +763,27 @@ static int pd_eval(const double* p, int np, double* mem, const double* in, const
   return 0;
 }
 
+// pd_ff (controllers/pdff.py): phi0 = -sat(k_p theta~ - k_d theta_bar' + c_ff theta_d') (theta_d' NaN: 0);
+// params (k_p, k_d, phi0_max, c_ff)
+static int pd_ff_check(const double* p, int np) {
+  if (np != 4) return 1;
+  int bad = pd_check(p, 3);
+  if (bad) return bad;
+  if (!isfinite(p[3])) return 4;
+  return p[3] > 0 ? 0 : 4;
+}
+static int pd_ff_eval(const double* p, int np, double* mem, const double* in, const int* off, int nj,
+                      double* out) {
+  (void)np, (void)mem, (void)off, (void)nj;
+  const double rate = isfinite(in[HIN_THETA_D_DOT_AT]) ? in[HIN_THETA_D_DOT_AT] : 0.0;
+  const double demand = p[0] * in[HIN_HEADING_ERROR_AT] - p[1] * in[HIN_HEADING_RATE_AT] + p[3] * rate;
+  out[HOUT_PHI0_AT] = -fmin(fmax(demand, -p[2]), p[2]);
+  out[HOUT_PHI0_DOT_AT] = 0.0;
+  out[HOUT_PHI0_DDOT_AT] = 0.0;
+  out[HOUT_PHI0_DEMANDED_AT] = -demand;
+  return 0;
+}
+
 // cascaded (controllers/cascaded.py, cascaded_step): params (k_theta, v_min, a, phi0_max, cancel, lambda_1,
 // lambda_2, Phi (9), Gamma (3)); mem (x, x', x'' of the filter, unwrapped theta_d, its flag, low-passed
 // v_t, its flag)
@@ -898,6 +920,7 @@ const snake_heading_kernel SNAKE_HEADINGS[] = {
     {"zero", zero_check, no_memory, no_init, zero_eval},
     {"constant", constant_check, no_memory, no_init, constant_eval},
     {"pd", pd_check, no_memory, no_init, pd_eval},
+    {"pd_ff", pd_ff_check, no_memory, no_init, pd_ff_eval},
     {"cascaded", cascaded_check, cascaded_memory, no_init, cascaded_eval},
 };
 const int SNAKE_NHEADINGS = sizeof(SNAKE_HEADINGS) / sizeof(SNAKE_HEADINGS[0]);

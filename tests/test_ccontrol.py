@@ -14,7 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from snake_mj.controllers import (AdaptiveLOS, CascadedHeading, ConstantRate, CourseILOS, GaitController, Guidance,
+from snake_mj.controllers import (AdaptiveLOS, CascadedHeading, ConstantRate, CourseILOS, FeedforwardPD,
+                                  GaitController, Guidance,
                                   GuidanceOut, HeadingLaw,
                          IntegralLOS, JointGains, Lookahead, Offset, PaperHeadingLaw, PathFollowingController,
                          PathTangentialLOS, SaturatedHeadingPD, Serpenoid, ZeroOffset, param)
@@ -124,6 +125,8 @@ CONTROLLERS = {
     "waypoints-pd": lambda: PathFollowingController(Waypoints()),
     "sine-alos-cascaded": lambda: PathFollowingController(Sine(), CascadedHeading(),
                                                           guidance=AdaptiveLOS(gamma=0.5, feedforward=True)),
+    "sine-los-pd-ff": lambda: PathFollowingController(Sine(), FeedforwardPD(k_p=0.8, k_d=0.1),
+                                                      guidance=PathTangentialLOS()),
     "circle-course-ilos-pd": lambda: PathFollowingController(
         Circle(radius=1.5), guidance=CourseILOS(kappa=0.4, feedforward=True, rate_time_constant=0.3)),
     "gait-cascaded": lambda: PathFollowingController(None, CascadedHeading(cancel_gait_mean=True, lambda_1=80.0,
@@ -214,7 +217,7 @@ def test_circle_keeps_counting_revolutions_like_python(rng):
     ("straight-ilos-cascaded", "native", 2.0), ("slope-los-filtered", "native", 2.0),
     ("py-path-los", "native", 1.0), ("waypoints-ilos-cascaded", "native", 3.0), ("waypoints-pd", "native", 1.0),
     ("gait-cascaded", "native", 1.0), ("sine-alos-cascaded", "native", 2.0),
-    ("circle-course-ilos-pd", "native", 2.0)])
+    ("circle-course-ilos-pd", "native", 2.0), ("sine-los-pd-ff", "native", 2.0)])
 def test_closed_loop_equals_python(name, friction, duration):
     """Whole runs agree to 1e-9 with the Python controller (same loop, same friction mode)."""
     params = SnakeParams(mu_n=0.2) if name == "slope-pd-kd" else SnakeParams()

@@ -276,3 +276,28 @@ def test_the_gaits_phase_shifts_the_wave_in_python_and_in_c():
     np.testing.assert_allclose(fast.joint_angles, plain.joint_angles, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.q_ref, plain.q_ref, rtol=0, atol=1e-9)
     assert np.abs(fast.q_ref[0] - Scenario(path="circle", duration=0.01).simulate().q_ref[0]).max() > 0.1
+
+
+def test_the_feedforward_pd_adds_the_averaged_models_steady_turn_offset():
+    """c_ff = 1 / (|g| v_bar) = lambda_1 / (lambda_2 v_bar); on the averaged model, the offset c_ff theta_d'
+    alone turns the snake at theta_d' (g v_bar phi0 = theta_d'), and the sum is saturated as the PD's."""
+    from snake_mj.controllers import FeedforwardPD
+
+    params = SnakeParams()
+    setup = types.SimpleNamespace(robot=params, gait=Serpenoid(), control_period=1e-3)
+    model = averaged_model(params, Serpenoid())
+    law = FeedforwardPD(k_p=0.7, k_d=0.2)
+    mem = law.init(setup)
+    c = mem[0]
+    assert c == pytest.approx(model.lambda_1 / (model.lambda_2 * model.speed), rel=1e-12)
+    assert c == pytest.approx(2.565, abs=1e-3)
+    ctx = types.SimpleNamespace(heading_error=0.0, heading_rate=0.0, theta_d_dot=0.05)
+    out = law(ctx, mem)
+    assert model.turn_gain * model.speed * out.phi0 == pytest.approx(0.05, rel=1e-12)
+    ctx = types.SimpleNamespace(heading_error=0.3, heading_rate=-0.1, theta_d_dot=0.3)
+    want = 0.7 * 0.3 + 0.2 * 0.1 + c * 0.3                  # 1.0 rad: beyond pi/4
+    out = law(ctx, mem)
+    assert out.phi0_demanded == pytest.approx(-want, rel=1e-12) and out.phi0 == pytest.approx(-math.pi / 4)
+    ctx = types.SimpleNamespace(heading_error=0.1, heading_rate=0.0, theta_d_dot=math.nan)   # no feed-forward
+    assert law(ctx, mem).phi0 == pytest.approx(-0.07, rel=1e-12)
+    assert law.c_params(setup) == [0.7, 0.2, math.pi / 4, c]

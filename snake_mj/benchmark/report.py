@@ -41,6 +41,10 @@ Børhaug, Pavlov and Pettersen (CDC 2008) as written in cybergalactic/MSS `GNC/I
 CDC paper's own text was not read), used for snake robots by Kelasidi et al. (IEEE T-RO 2017, abstract
 read only); the same PD heading law (`controllers/los.py`).
 
+**`los-pd-ff`** (a baseline): the path-tangential LOS of `cascaded-ff` below, with its low-passed θ̇_d, and the
+PD law plus the offset that turns the averaged model at θ̇_d, φ0 = −sat(k_p θ̃ + c_ff θ̇_d), c_ff = 1/(|g| v̄) =
+λ1/(λ2 v̄) (`controllers/pdff.py`; the cascaded law's gain on θ̇_ref).
+
 **`alos-pd`**: adaptive LOS, θ_d = χ_p(γ*) − β̂ − atan(e/Δ), β̂[k+1] = β̂[k] + h γ Δ e/√(Δ² + e²), of Fossen
 (IEEE TCST 2023) as written in cybergalactic/MSS `GNC/ALOSpsi.m`, with γ = 0.32 1/(m s) (σ/Δ² of `ilos`: the
 same linearised loop), and the PD heading law.
@@ -288,7 +292,7 @@ def render(data: dict, figures: str = "benchmark") -> str:
     a("")
     a("Not in this benchmark: seeded sensor noise on the CM and heading the controller sees (the loop has no "
       "sensor model to draw it in); held-out tuning of each law's gains (the gains below were chosen on these "
-      "paths, see Gains); a PD law with the curvature feed-forward and a retuned PD; and the virtual holonomic "
+      "paths, see Gains); a retuned PD; and the virtual holonomic "
       "constraint law of Rezapour "
       "et al. (Robotics and Biomimetics 1:3, 2014; only its abstract and introduction could be read here).")
     a("")

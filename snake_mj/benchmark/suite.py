@@ -103,6 +103,10 @@ LAWS = (
         "integral LOS of Børhaug, Pavlov, Pettersen, CDC 2008 (as cybergalactic/MSS GNC/ILOSpsi.m), on the "
         "tangent at the closest point of a curved path (this project's use; Lekkas and Fossen's law is course-ilos-pd); "
         "Kelasidi et al., IEEE T-RO 2017 for snake robots"),
+    Law("los-pd-ff", "path-tangential LOS + saturated PD on φ0 with the low-passed curvature feed-forward",
+        {"heading": "pd-ff", "guidance": "los", "guidance.feedforward": True},
+        "baseline: the PD law plus the averaged model's steady-turn offset for θ̇_d (controllers/pdff.py); LOS "
+        "as cascaded-ff's"),
     Law("alos-pd", "adaptive LOS + saturated PD on φ0",
         {"heading": "pd", "guidance": "alos"},
         "adaptive LOS of Fossen, IEEE TCST 2023 (as cybergalactic/MSS GNC/ALOSpsi.m), on the tangent at the "
