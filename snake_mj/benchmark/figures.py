@@ -18,7 +18,8 @@ from snake_mj.params import ParameterError
 __all__ = ["COLORS", "path_figure", "require_matplotlib", "seed_band"]
 
 #: one colour per law, in the order of ``suite.LAWS``
-COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#17becf", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
+COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#17becf", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#bcbd22",
+          "#7f7f7f")
 
 
 def require_matplotlib():
