@@ -212,7 +212,28 @@ def _discussion(data: dict) -> list[str]:
                          "means; the course's angle from the path is (θ̄ − χ_p) + sideslip): " + "; ".join(parts) + ".")
     lines.append("* **What the accuracy costs** (medians over the seeds, nominal, averaged over the paths): "
                  + _costs(data) + ".")
+    lines.append("* **Per law, over all paths and cases**: " + _per_law(data) + ".")
     return lines
+
+
+def _per_law(data: dict) -> str:
+    """Each law's share of successful runs over all its cells, the cells where it qualifies, and the range
+    of its median mean |e| over the nominal paths."""
+    lq = "last_quarter_mean_abs_cross_track"
+    out = []
+    for law in data["laws"]:
+        cs = [c for c in data["cells"] if c["law"] == law]
+        if not cs:
+            continue
+        runs = sum(c["runs"] for c in cs)
+        ok = sum(c["success_rate"] * c["runs"] for c in cs)
+        nom = [c["stats"][lq]["median"] for c in cs if c["case"] == "nominal" and c["stats"][lq]["median"] is not None]
+        text = (f"`{law}` succeeds in {100 * ok / runs:.0f} % of its {runs} runs, qualifies (φ0 saturated < 1 %) in "
+                f"{sum(c['saturation_ok'] for c in cs)} of {len(cs)} cells")
+        if nom:
+            text += f", median mean |e| {_num(min(nom), 1000)}–{_num(max(nom), 1000)} mm on the nominal paths"
+        out.append(text)
+    return "; ".join(out)
 
 
 def _costs(data: dict) -> str:
