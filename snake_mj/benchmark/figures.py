@@ -70,7 +70,8 @@ def path_figure(title: str, polyline: np.ndarray, traces: dict[str, list[dict]],
     pts = np.concatenate([c[np.isfinite(c).all(axis=1)] for c in cms]) if cms else line
     lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
     keep = ((line >= lo) & (line <= hi)).all(axis=1)
-    ax.plot(line[keep, 0], line[keep, 1], "k--", lw=1.0, label="path")
+    shown = np.where(keep[:, None], line, np.nan)          # a gap where the path leaves the frame, not a chord
+    ax.plot(shown[:, 0], shown[:, 1], "k--", lw=1.0, label="path")
     for k, (law, trs) in enumerate(traces.items()):
         cm = np.asarray(trs[0]["cm"], float)
         color = COLORS[k % len(COLORS)]
