@@ -107,6 +107,30 @@ def test_the_cells_are_the_statistics_of_the_records(quick):
         assert cell["stats"]["phi0_saturated_fraction"]["max"] == sat and cell["saturation_ok"] == (sat < 0.01)
 
 
+def test_the_report_is_regenerated_from_the_records(quick, tmp_path):
+    """rerender recomputes the cells from records.parquet: the same report; a record changed in the
+    Parquet table changes the cell's median in the report."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out, data = quick
+    copy = tmp_path / "bench"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("runs"))
+    again = report.rerender(copy, copy / "again.md")
+    assert (copy / "again.md").read_text() == (out / "report.md").read_text()
+    assert again["cells"] == data["cells"]
+    table = pq.read_table(copy / "records.parquet").to_pylist()
+    i = next(k for k, r in enumerate(table) if r["path"] == "circle" and r["law"] == "cascaded")
+    table[i]["last_quarter_mean_abs_cross_track"] = 123.0
+    pq.write_table(pa.Table.from_pylist(table), copy / "records.parquet")
+    changed = report.rerender(copy, copy / "again.md")
+    cell = next(c for c in changed["cells"] if c["path"] == "circle" and c["law"] == "cascaded"
+                and c["case"] == table[i]["case"])
+    assert cell["stats"]["last_quarter_mean_abs_cross_track"]["max"] == 123.0
+
+
 def test_the_quick_version_judges_no_target(quick):
     out, data = quick
     assert all(t["met"] is None for t in data["targets"].values())
@@ -199,6 +223,7 @@ def test_the_committed_report_is_the_committed_benchmark_rendered():
         assert (ROOT / "docs" / "benchmark" / f"{path}.png").is_file()
 
 
+@pytest.mark.slow
 def test_the_runs_go_through_the_sweep_engines_local_pool_with_the_same_records(tmp_path):
     """Two short runs on the sweep engine's local pool give the records the benchmark's own pool gives."""
     from snake_mj.benchmark import runner

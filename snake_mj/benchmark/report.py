@@ -1,8 +1,10 @@
 """The benchmark's report (Markdown), rendered from the contents of ``benchmark.json`` and nothing else.
 
 ``render(data, figures)`` is a pure function of the data: every number in the report comes from the
-records, the targets, the diagnostics and the averaged-model constants that the benchmark computed
-(``tests/test_benchmark.py`` re-renders the committed report from the committed JSON). The laws' equations
+cells, the targets, the diagnostics and the averaged-model constants that the benchmark computed
+(``tests/test_benchmark.py`` re-renders the committed report from the committed JSON).
+``python -m snake_mj.benchmark.report DIR DOC`` (``rerender``) recomputes the cells and targets from
+``DIR/records.parquet`` and renders the report again, without repeating the runs. The laws' equations
 and their sources are stated here in words, once, with the modules that implement them.
 """
 
@@ -425,3 +427,34 @@ def _reach_text(data: dict) -> str:
         return ""
     return " and, on " + ", ".join(f"the {p}, has progressed {d:.3g} m along it (the end of its first turn)"
                                    for p, d in data["reach"].items() if d is not None)
+
+
+def rerender(out, doc) -> dict:
+    """Recompute the cells and the targets of the benchmark in ``out`` from its records
+    (``out/records.parquet``), store them in ``out/benchmark.json`` and render the report into ``doc``
+    (figures linked relative to it); returns the data. The runs are not repeated."""
+    import json
+    import os
+    from pathlib import Path
+
+    import pyarrow.parquet as pq
+
+    from snake_mj.benchmark import cells as cells_mod, targets
+
+    out, doc = Path(out), Path(doc)
+    data = json.loads((out / "benchmark.json").read_text())
+    records = pq.read_table(out / "records.parquet").to_pylist()
+    data["cells"] = cells_mod.cells(records, data["success_time"], data.get("reach") or {})
+    data["targets"] = targets.evaluate_targets(data["cells"], data["quick"])
+    (out / "benchmark.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(render(data, os.path.relpath(out, doc.parent)))
+    return data
+
+
+if __name__ == "__main__":      # python -m snake_mj.benchmark.report DIR DOC
+    import sys
+
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m snake_mj.benchmark.report DIR DOC  (DIR: a benchmark's --out directory)")
+    rerender(sys.argv[1], sys.argv[2])
