@@ -29,10 +29,12 @@ out of every statistic; a statistic of no samples is None):
   own theta_d); None without a path;
 * ``last_quarter_mean_heading_lag`` [rad]: the signed mean over the last quarter of wrap(theta_bar -
   theta_d), how far the heading trails (or leads) the guidance's heading;
-  ``last_quarter_mean_sideslip`` [rad]: the signed mean over the last quarter of
-  wrap(atan2(p') - theta_bar), the angle of the CM's velocity from the heading (samples with p' = 0 left
-  out); together with the path heading error they split the course's angle from the path:
-  course - chi_p = (theta_bar - chi_p) + sideslip;
+  ``last_quarter_mean_sideslip`` [rad]: the angle of the CM's mean velocity in the heading's frame over
+  the last quarter, atan2(mean(p' . n_h), mean(p' . t_h)) with t_h = (cos theta_bar, sin theta_bar),
+  n_h = (-sin theta_bar, cos theta_bar): the direction the CM moves in against the heading, the gait's
+  lateral wiggle averaged out (> 0: the CM moves to the left of the heading); with the heading lag and
+  the path heading error it splits the course's angle from the path, course - chi_p = (theta_bar -
+  chi_p) + sideslip;
 * ``steady_max_abs_torque``, ``transient_max_abs_torque`` [N m]: max |tau_i| of the applied torques
   over all joints, over the last quarter and over the samples before it;
 * ``phi0_saturated_fraction`` [-] (with ``phi0_max``): the share of the last quarter's samples at which
@@ -176,13 +178,15 @@ def _steady(traj, path, t, quarter, tau, phi0_max, weight) -> dict:
     absmax = lambda x: np.abs(x).max()      # noqa: E731
     out["steady_max_abs_torque"] = _stat(absmax, tau[quarter].ravel()) if tau.size else None
     heading = np.asarray(traj.heading, float)
-    wrap = lambda x: np.angle(np.exp(1j * x))       # noqa: E731
     # heading_error = wrap(theta_d - theta_bar): the lag theta_bar - theta_d is its negative
     out["last_quarter_mean_heading_lag"] = _stat(np.mean, -np.asarray(traj.heading_error, float)[quarter])
-    v = np.asarray(traj.cm_velocity, float)[quarter]
-    moving = np.hypot(v[:, 0], v[:, 1]) > 0 if v.size else np.zeros(0, bool)
-    out["last_quarter_mean_sideslip"] = _stat(np.mean, wrap(np.arctan2(v[moving, 1], v[moving, 0])
-                                                            - heading[quarter][moving])) if moving.any() else None
+    v, hq = np.asarray(traj.cm_velocity, float)[quarter], heading[quarter]
+    ok = np.isfinite(v).all(axis=1) & np.isfinite(hq) if v.size else np.zeros(0, bool)
+    if ok.any():
+        c, sn = np.cos(hq[ok]), np.sin(hq[ok])
+        along = (v[ok, 0] * c + v[ok, 1] * sn).mean()
+        across = (-v[ok, 0] * sn + v[ok, 1] * c).mean()
+        out["last_quarter_mean_sideslip"] = float(math.atan2(across, along)) if along or across else None
     out["transient_max_abs_torque"] = _stat(absmax, tau[~quarter].ravel()) if tau.size else None
     phi0 = np.asarray(traj.phi0, float)[quarter]
     ok = np.isfinite(phi0)

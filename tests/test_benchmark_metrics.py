@@ -190,20 +190,26 @@ def test_the_guidance_feeds_forward_the_filtered_rate(law):
 
 
 def test_heading_lag_and_sideslip_split_the_course_angle():
-    """The heading trails theta_d by 0.016 rad and the CM moves 0.005 rad left of the heading (each with
-    a gait-frequency wiggle of zero mean) near the +-pi seam: the signed means come back, wrapped."""
+    """The heading trails theta_d by 0.016 rad and the CM's velocity points 0.005 rad left of the heading
+    (each with a gait-frequency wiggle of zero mean) near the +-pi seam: the lag is the signed mean, the
+    sideslip the angle of the mean velocity in the heading's frame."""
     t = np.arange(0.0, 100.0, 0.01)
     wiggle = 0.2 * np.sin(2 * math.pi * t / 5.0)
     heading = math.pi - 0.004 + wiggle
     theta_d = heading + 0.016
     course = heading + 0.005 + 0.5 * wiggle
-    v = 0.09 * np.stack([np.cos(course), np.sin(course)], axis=1)
+    speed = 0.09 * (1.0 + 0.8 * np.sin(2 * math.pi * t / 5.0))      # fastest when swung left
+    v = speed[:, None] * np.stack([np.cos(course), np.sin(course)], axis=1)
     err = np.angle(np.exp(1j * (theta_d - heading)))
     traj = _trajectory(t, heading=heading, heading_error=err, cm_velocity=v)
     q = t >= 75.0
     lag = np.mean([-(x) for x in err[q]])
-    slip = np.mean([math.remainder(math.atan2(b, a) - h, 2 * math.pi) for (a, b), h in zip(v[q], heading[q])])
+    along = np.mean([a * math.cos(h) + b * math.sin(h) for (a, b), h in zip(v[q], heading[q])])
+    across = np.mean([-a * math.sin(h) + b * math.cos(h) for (a, b), h in zip(v[q], heading[q])])
+    slip = math.atan2(across, along)
     m = run_metrics(traj, None)
-    assert lag == pytest.approx(-0.016, abs=1e-3) and slip == pytest.approx(0.005, abs=1e-3)
+    mean_of_angles = np.mean([math.remainder(math.atan2(b, a) - h, 2 * math.pi) for (a, b), h in zip(v[q], heading[q])])
+    assert lag == pytest.approx(-0.016, abs=1e-3) and mean_of_angles == pytest.approx(0.005, abs=1e-3)
+    assert slip > 0.03             # the mean motion drifts left: the instantaneous angles' mean hides it
     assert m["last_quarter_mean_heading_lag"] == pytest.approx(lag, abs=1e-12)
     assert m["last_quarter_mean_sideslip"] == pytest.approx(slip, abs=1e-12)
