@@ -402,8 +402,9 @@ def render(data: dict, figures: str = "benchmark") -> str:
           "and of `cascaded` (k_θ = 60 1/s²) were chosen from 200 s runs of the laws on the sine, circle, "
           "slope, waypoint and inclined straight paths from the paper's start, as the combination, among those "
           "tried, with the smallest worst last-quarter mean |e| over those paths; T_r = 1 s of the feed-forward's "
-          "low-pass was chosen on the sine, circle and waypoints as the smallest of 0.5, 1, 2.5 and 5 s with φ0 "
-          "never saturated in the steady state. That is in-sample tuning: these numbers are not a held-out "
+          "low-pass was chosen from runs of `cascaded-ilos` from the paper's start as the smallest of 0.5, 1, "
+          "2.5 and 5 s with φ0 never saturated in the last quarter on the sine (on the circle none saturated; "
+          "`controllers/los.py` gives the numbers). That is in-sample tuning: these numbers are not a held-out "
           "evaluation. This grid (`cascaded-ilos` on the sine from the paper's start, nominal, one run each) "
           "shows the sensitivity:")
         a("")
