@@ -18,7 +18,7 @@ anisotropy ratio), each from ``suite.SEEDS`` seeded starts drawn the same way fo
 * ``DIR/<path>.png``: per path, the CM trails of all laws from the first start and the median and
   quartile band of |e|(t) over the starts (nominal case), and ``DIR/straight-incline.png``;
 * with ``--doc FILE``, the Markdown report ``report.render`` makes from ``benchmark.json``, with links to
-  the figures relative to FILE (``python -m snake_mj.benchmark.report DIR FILE`` renders it again from
+  the figures relative to FILE (``python -m snake_mj.benchmark.rerender DIR FILE`` renders it again from
   ``DIR/records.parquet`` without repeating the runs).
 
 ``--quick`` runs a small version (three laws, two paths, two cases, two starts, 10 s) for the tests; its

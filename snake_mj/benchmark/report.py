@@ -3,7 +3,7 @@
 ``render(data, figures)`` is a pure function of the data: every number in the report comes from the
 cells, the targets, the diagnostics and the averaged-model constants that the benchmark computed
 (``tests/test_benchmark.py`` re-renders the committed report from the committed JSON).
-``python -m snake_mj.benchmark.report DIR DOC`` (``rerender``) recomputes the cells and targets from
+``python -m snake_mj.benchmark.rerender DIR DOC`` (``rerender``) recomputes the cells and targets from
 ``DIR/records.parquet`` and renders the report again, without repeating the runs. The laws' equations
 and their sources are stated here in words, once, with the modules that implement them.
 """
@@ -181,13 +181,12 @@ def _discussion(data: dict) -> list[str]:
             lines.append(f"* **Heading loop against guidance loop (`{name}`).** The averaged model's heading error "
                          f"roots s² + {lam1:.4g} s + {k:g} = 0: the slow one {slow:.3g} 1/s; the LOS loop's rate "
                          f"v̄/Δ = {am['speed'] / d:.3g} 1/s at Δ = {d:g} m: the heading is "
-                         f"{abs(slow) / (am['speed'] / d):.2g} times faster.")
+                         f"{abs(slow) / (am['speed'] / d):.3g} times faster.")
     inc = data["targets"]["incline"]
     lines.append(f"* **ILOS (Børhaug et al. 2008): no steady cross-track error under a constant side force.** On "
                  f"the straight path with the 5° incline across it: {inc['measured']}; "
                  f"{_verdict(inc['met'], data['quick'])}. On flat ground the same law keeps "
-                 f"{_med(_get(data, 'ilos-pd', 'straight'), 'last_quarter_mean_abs_cross_track', 1000)} mm (median), "
-                 "the CM's wiggle across the path with the gait.")
+                 f"{_med(_get(data, 'ilos-pd', 'straight'), 'last_quarter_mean_abs_cross_track', 1000)} mm (median).")
     for path in ("circle", "sine"):
         raw, filt = _get(data, "cascaded-ilos-raw", path), _get(data, "cascaded-ilos", path)
         if raw and filt:
@@ -210,8 +209,10 @@ def _discussion(data: dict) -> list[str]:
                          f"{_num(st['last_quarter_mean_sideslip']['median'])} rad, |θ̄ − χ_p| "
                          f"{_num(st['last_quarter_mean_abs_path_heading_error']['median'])} rad")
         if parts:
-            lines.append(f"* **Where the residual on the {path} comes from** (medians of the last quarter's signed "
-                         "means; the course's angle from the path is (θ̄ − χ_p) + sideslip): " + "; ".join(parts) + ".")
+            lines.append(f"* **Where the residual on the {path} comes from** (medians over the starts of the last "
+                         "quarter's mean heading lag, the sideslip of the CM's mean velocity against the heading, and "
+                         "the mean |θ̄ − χ_p|; the course's angle from the path is (θ̄ − χ_p) + sideslip): "
+                         + "; ".join(parts) + ".")
     lines.append("* **What the accuracy costs** (medians over the seeds, nominal, averaged over the paths): "
                  + _costs(data) + ".")
     lines.append("* **Per law, over all paths and cases**: " + _per_law(data) + ".")
@@ -452,10 +453,3 @@ def rerender(out, doc) -> dict:
     doc.write_text(render(data, os.path.relpath(out, doc.parent)))
     return data
 
-
-if __name__ == "__main__":      # python -m snake_mj.benchmark.report DIR DOC
-    import sys
-
-    if len(sys.argv) != 3:
-        sys.exit("usage: python -m snake_mj.benchmark.report DIR DOC  (DIR: a benchmark's --out directory)")
-    rerender(sys.argv[1], sys.argv[2])
