@@ -216,8 +216,9 @@ def _steady(traj, path, t, quarter, tau, phi0_max, weight) -> dict:
 
 def run_metrics(traj, path=None, *, phi0_max: float | None = None, weight: float | None = None) -> dict:
     """The metrics of the module docstring for a ``snake_mj.Trajectory`` on ``path`` (a
-    ``snake_mj.paths.Path``; without it ``mean_speed`` and the path-based steady-state metrics are None). ``phi0_max`` [rad]: the heading law's offset limit
-    (for ``phi0_saturated_fraction``); ``weight`` [N]: M g of the robot (for ``cost_of_transport``)."""
+    ``snake_mj.paths.Path``; without it ``mean_speed`` and the path-based steady-state metrics are None).
+    ``phi0_max`` [rad]: the heading law's offset limit (for ``phi0_saturated_fraction``); ``weight`` [N]:
+    M g of the robot (for ``cost_of_transport``)."""
     t = np.asarray(traj.t, float)
     e = np.asarray(traj.cross_track, float)
     he = np.asarray(traj.heading_error, float)
