@@ -36,8 +36,7 @@ def _ctx(path, cm, velocity, t=0.0, dt=1e-3):
 def _unicycle(guidance, drift: float, speed: float = 0.09, duration: float = 400.0, dt: float = 0.05):
     """A point moving at ``speed`` along theta_d exactly, pushed sideways (-y) at ``drift`` m/s, on the x
     axis from 1 m to its left (the law sees the previous step's velocity); returns the cross-track error
-    at the end and its largest value over the
-    last quarter."""
+    at the end and its largest value over the last quarter."""
     path = Straight()
     mem = guidance.init(None)
     p = np.array([0.0, 1.0])
