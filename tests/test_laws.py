@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy.signal import StateSpace, lsim
 
-from snake_mj.controllers import (CascadedHeading, GaitController, GuidanceContext, IntegralLOS, PathTangentialLOS,
-                         Serpenoid, averaged_model)
+from snake_mj.controllers import (AdaptiveLOS, CascadedHeading, CourseILOS, GaitController, GuidanceContext,
+                                  IntegralLOS, PathTangentialLOS, Serpenoid, averaged_model)
 from snake_mj.controllers.cascaded import reference_filter_matrices
 from snake_mj.controllers.paths import Circle, Straight
 from snake_mj import SnakeParams, SnakeState, native, simulate
@@ -35,14 +35,14 @@ def _ctx(path, cm, velocity, t=0.0, dt=1e-3):
 
 def _unicycle(guidance, drift: float, speed: float = 0.09, duration: float = 400.0, dt: float = 0.05):
     """A point moving at ``speed`` along theta_d exactly, pushed sideways (-y) at ``drift`` m/s, on the x
-    axis from 1 m to its left; returns the cross-track error at the end and its largest value over the
-    last quarter."""
+    axis from 1 m to its left (the law sees the previous step's velocity); returns the cross-track error
+    at the end and its largest value over the last quarter."""
     path = Straight()
     mem = guidance.init(None)
     p = np.array([0.0, 1.0])
     es = []
+    v = np.array([speed, 0.0])          # the previous step's velocity (course-ILOS integrates at |p'|)
     for k in range(int(duration / dt)):
-        v = np.zeros(2)
         ctx = _ctx(path, p, v, k * dt, dt)
         theta = guidance(ctx, mem).theta_d
         v = speed * np.array([math.cos(theta), math.sin(theta)]) + [0.0, -drift]
@@ -63,11 +63,48 @@ def test_ilos_removes_the_steady_offset_of_a_constant_side_force_where_los_keeps
     assert abs(e_ilos) < 1e-4 and worst < 1e-3                          # measured 3e-6, 1.5e-4 m
 
 
+@pytest.mark.parametrize("law", [AdaptiveLOS(), CourseILOS()])
+def test_alos_and_course_ilos_remove_the_steady_offset_of_a_constant_side_force(law):
+    """The same kinematic check as ILOS's: with perfect heading tracking and a constant side drift, the
+    adaptive and the course-based integral laws settle at e = 0 where LOS keeps Delta tan(crab)."""
+    e_end, worst = _unicycle(law, 0.005, 0.09)
+    assert abs(e_end) < 1e-4 and worst < 1e-3
+
+
+def test_alos_is_the_discrete_law_of_alospsi():
+    """theta_d = chi_p - beta_hat - atan(e / Delta), beta_hat += h gamma Delta e / sqrt(Delta^2 + e^2)."""
+    law = AdaptiveLOS(distance=0.4, gamma=0.5)
+    path = Straight(direction=(1.0, 1.0))
+    mem = [0.1, 0.0, 0.0]
+    ctx = _ctx(path, (1.0, 0.3), (0.0, 0.0), dt=2e-3)
+    out = law(ctx, mem)
+    e = ctx.cross_track
+    assert e == pytest.approx((0.3 - 1.0) / math.sqrt(2), abs=1e-15)     # left of the line y = x: e < 0 here
+    assert out.theta_d == pytest.approx(math.pi / 4 - 0.1 - math.atan(e / 0.4), abs=1e-15)
+    assert mem[0] == pytest.approx(0.1 + 2e-3 * 0.5 * 0.4 * e / math.sqrt(0.16 + e * e), abs=1e-15)
+    assert math.isnan(out.theta_d_dot)
+
+
+def test_course_ilos_is_the_discrete_law_of_iloschi():
+    """chi_d = chi_p - atan((e + kappa y_int) / Delta), y_int += h U e / sqrt(Delta^2 + (e + kappa y_int)^2),
+    U the CM's speed: unlike Børhaug et al.'s, the integrator runs at the speed and stops when the CM does."""
+    law = CourseILOS(distance=0.4, kappa=0.3)
+    path = Straight(direction=(1.0, 1.0))
+    for velocity in ((0.06, 0.08), (0.0, 0.0)):
+        mem = [0.2, 0.0, 0.0]
+        ctx = _ctx(path, (1.0, 0.3), velocity, dt=2e-3)
+        out = law(ctx, mem)
+        e, z = ctx.cross_track, ctx.cross_track + 0.3 * 0.2
+        assert out.theta_d == pytest.approx(math.pi / 4 - math.atan(z / 0.4), abs=1e-15)
+        u = math.hypot(*velocity)
+        assert mem[0] == pytest.approx(0.2 + 2e-3 * u * e / math.sqrt(0.16 + z * z), abs=1e-15)
+
+
 def test_ilos_integrator_is_the_discrete_law_of_ilospsi():
     """theta_d = chi_p - atan((e + sigma e_int)/Delta) and e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2)."""
     law = IntegralLOS(distance=0.4, sigma=0.03)
     path = Straight(direction=(1.0, 1.0))
-    mem = [0.2]
+    mem = [0.2, 0.0, 0.0]              # e_int, the rate filter (unused without feedforward)
     ctx = _ctx(path, (1.0, 0.3), (0.0, 0.0), dt=2e-3)
     out = law(ctx, mem)
     e = ctx.cross_track
@@ -85,9 +122,10 @@ def test_the_feedforward_is_the_rate_of_the_path_angle_at_the_closest_point():
         angle = 0.7
         cm = (2.0 - e) * np.array([math.cos(angle), math.sin(angle)])
         velocity = v * np.array([-math.sin(angle), math.cos(angle)])
-        out = PathTangentialLOS()(_ctx(path, cm, velocity), None)
+        law = PathTangentialLOS()
+        out = law(_ctx(path, cm, velocity), law.init(None))     # the first sample starts the rate's low-pass
         assert out.theta_d_dot == pytest.approx(v / (2.0 - e), rel=1e-12)
-        assert math.isnan(PathTangentialLOS(feedforward=False)(_ctx(path, cm, velocity), None).theta_d_dot)
+        assert math.isnan(PathTangentialLOS(feedforward=False)(_ctx(path, cm, velocity), [0.0, 0.0]).theta_d_dot)
 
 
 def test_the_reference_filter_is_the_exact_discretization_of_the_third_order_filter():
@@ -204,7 +242,8 @@ def test_the_laws_are_selectable_from_the_command_line_toml_and_api(tmp_path):
                  "cascaded", "--heading.k_theta", "40", "--duration", "1", "--no-save", "--quiet",
                  "--summary-json", str(summary)]) == 0
     s = json.loads(summary.read_text())
-    assert s["scenario"]["guidance"] == {"law": "ilos", "distance": 0.25, "sigma": 0.03, "feedforward": False}
+    assert s["scenario"]["guidance"] == {"law": "ilos", "distance": 0.25, "sigma": 0.03, "feedforward": False,
+                                          "rate_time_constant": 1.0}
     assert s["scenario"]["heading"]["law"] == "cascaded" and s["scenario"]["heading"]["k_theta"] == 40.0
     assert s["controller_backend"] == "native" if native.available() else True
     assert set(METRIC_KEYS) <= set(s) and set(METRIC_KEYS) <= set(RECORD_KEYS)
@@ -218,3 +257,47 @@ def test_the_laws_are_selectable_from_the_command_line_toml_and_api(tmp_path):
     api = Scenario(path="waypoints", heading=CascadedHeading(k_theta=40.0), guidance=IntegralLOS(sigma=0.03))
     assert toml.heading == api.heading and toml.guidance == api.guidance and toml.path == api.path
     assert Scenario().guidance.name == "lookahead" and Scenario().heading.name == "pd"     # the defaults
+
+
+def test_the_gaits_phase_shifts_the_wave_in_python_and_in_c():
+    """S_i(t) with phase = S_i(t + phase / omega) without; the C kernel gives the same run as Python."""
+    from snake_mj.controllers import Serpenoid
+
+    g0, g1 = Serpenoid(), Serpenoid(phase=1.3)
+    for t in (0.0, 0.7, 3.1):
+        for a, b in zip(g1(t, 3), g0(t + 1.3 / g0.omega, 3)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    if not native.available():
+        pytest.skip("no native library")
+    s = Scenario(path="circle", heading="cascaded", guidance="ilos", duration=1.0,
+                 **{"gait.phase": 1.3, "guidance.feedforward": True})
+    fast, plain = (s.simulate(controller_backend=b, sample_every=10) for b in ("auto", "python"))
+    assert fast.controller_backend == "native"
+    np.testing.assert_allclose(fast.joint_angles, plain.joint_angles, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.q_ref, plain.q_ref, rtol=0, atol=1e-9)
+    assert np.abs(fast.q_ref[0] - Scenario(path="circle", duration=0.01).simulate().q_ref[0]).max() > 0.1
+
+
+def test_the_feedforward_pd_adds_the_averaged_models_steady_turn_offset():
+    """c_ff = 1 / (|g| v_bar) = lambda_1 / (lambda_2 v_bar); on the averaged model, the offset c_ff theta_d'
+    alone turns the snake at theta_d' (g v_bar phi0 = theta_d'), and the sum is saturated as the PD's."""
+    from snake_mj.controllers import FeedforwardPD
+
+    params = SnakeParams()
+    setup = types.SimpleNamespace(robot=params, gait=Serpenoid(), control_period=1e-3)
+    model = averaged_model(params, Serpenoid())
+    law = FeedforwardPD(k_p=0.7, k_d=0.2)
+    mem = law.init(setup)
+    c = mem[0]
+    assert c == pytest.approx(model.lambda_1 / (model.lambda_2 * model.speed), rel=1e-12)
+    assert c == pytest.approx(2.565, abs=1e-3)
+    ctx = types.SimpleNamespace(heading_error=0.0, heading_rate=0.0, theta_d_dot=0.05)
+    out = law(ctx, mem)
+    assert model.turn_gain * model.speed * out.phi0 == pytest.approx(0.05, rel=1e-12)
+    ctx = types.SimpleNamespace(heading_error=0.3, heading_rate=-0.1, theta_d_dot=0.3)
+    want = 0.7 * 0.3 + 0.2 * 0.1 + c * 0.3                  # 1.0 rad: beyond pi/4
+    out = law(ctx, mem)
+    assert out.phi0_demanded == pytest.approx(-want, rel=1e-12) and out.phi0 == pytest.approx(-math.pi / 4)
+    ctx = types.SimpleNamespace(heading_error=0.1, heading_rate=0.0, theta_d_dot=math.nan)   # no feed-forward
+    assert law(ctx, mem).phi0 == pytest.approx(-0.07, rel=1e-12)
+    assert law.c_params(setup) == [0.7, 0.2, math.pi / 4, c]
