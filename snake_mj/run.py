@@ -27,13 +27,10 @@ if __name__ == "__main__":
 
 import argparse
 import contextlib
-import dis
 import json
 import math
 import os
-import stat
 import sys
-import tempfile
 import threading
 import tomllib
 import warnings
@@ -41,9 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from snake_mj.metrics import run_metrics
 from snake_mj.controllers.parts import load_plugins, parameters, registered
-from snake_mj import limits
+from snake_mj import command, limits
 from snake_mj.metrics import run_metrics
 from snake_mj.params import ParameterError
 from snake_mj.progress import ProgressBar
@@ -52,10 +48,11 @@ from snake_mj.sim import CONTROLLER_BACKENDS, FRICTION_MODES
 
 __all__ = ["main", "summarize"]
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = (command.EXIT_OK, command.EXIT_FAILED, command.EXIT_USAGE,
+                                                          command.EXIT_STOPPED, command.EXIT_INTERRUPTED)
 PROG = "python -m snake_mj.run"
 #: the signals that stop a run cleanly (exit status 128 + the signal's number)
-STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+STOP_SIGNALS = command.STOP_SIGNALS
 #: seconds the recording may take to be finished (flushed, footer written) before the run gives up on
 #: it (exit 1); the environment variable SNAKE_MJ_CLOSE_TIMEOUT_S overrides it
 CLOSE_TIMEOUT_S = 60.0
@@ -84,10 +81,7 @@ _FLAG_KEYS = {
 _KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait"}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # exit status 2 with a one-line message, as argparse does, no traceback
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+_Parser = command.ArgumentParser   # exit status 2 with a one-line message, no traceback
 
 
 def _value(text: str):
@@ -230,91 +224,16 @@ def _scenario(args) -> tuple[Scenario, list[str]]:
 
 
 def _check_output(path: Path, what: str, devices: bool) -> Path:
-    """ParameterError unless ``path`` can be written: its directory exists or can be made and takes a
-    new file (tried, not guessed from permissions: root passes those), its name fits the file system,
-    and it is a regular file or absent (or, with ``devices``, a character device or FIFO such as
-    /dev/stdout, written in place). Returns the path."""
-    def refuse(why: str):
-        raise ParameterError(what, str(path), f"a writable file path ({why})")
-
-    parent = path.parent if str(path.parent) else Path(".")
-    try:
-        name_max = os.pathconf(parent if parent.exists() else "/", "PC_NAME_MAX")
-    except (OSError, ValueError):
-        name_max = 255
-    if len(os.fsencode(path.name)) > name_max:
-        refuse(f"the file name has {len(os.fsencode(path.name))} bytes, more than the {name_max} the file "
-               "system allows")
-    try:
-        mode = path.stat().st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as exc:
-        refuse(exc.strerror)
-    if mode is not None and stat.S_ISDIR(mode):
-        refuse("it is a directory")
-    if _in_place(path):
-        if not devices:
-            refuse("not a regular file: a character device, FIFO or /dev/stdout is accepted for "
-                   "--summary-json only")
-        if mode is None:
-            refuse("no such device or stream")
-        try:
-            with open(path, "ab"):
-                pass
-        except OSError as exc:
-            refuse(exc.strerror or str(exc))
-        return path
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".snake_mj-probe-")
-        os.close(fd)
-        os.unlink(probe)
-        if mode is not None:
-            with open(path, "ab"):   # appends nothing: the file is not changed
-                pass
-    except OSError as exc:
-        refuse(exc.strerror or str(exc))
-    return path
+    """``snake_mj.command.check_output``: ParameterError unless ``path`` can be written."""
+    return command.check_output(path, what, devices)
 
 
-def _in_place(path: Path) -> bool:
-    """True for a stream or device, written in place (never a temporary sibling renamed onto it): an
-    existing file that is not a regular one, or a path through /proc (/dev/stdout, /dev/fd/N)."""
-    text = str(path)
-    try:
-        link = os.readlink(text)
-    except OSError:
-        link = ""
-    if text.startswith(("/proc/", "/dev/fd/")) or link.startswith("/proc/"):
-        return True
-    try:
-        return not stat.S_ISREG(os.stat(text).st_mode)
-    except OSError:
-        return False
+_in_place = command.in_place
 
 
 def _check_collisions(outputs: dict[str, Path | None], config: str | None) -> None:
     """ParameterError if two outputs, or an output and the config file, are the same file."""
-    def key(p: Path):
-        try:
-            st = p.stat()
-            return ("inode", st.st_dev, st.st_ino)
-        except OSError:
-            return ("path", os.path.realpath(p))
-
-    seen: dict = {}
-    if config:
-        seen[key(Path(config))] = "--config"
-    for what, path in outputs.items():
-        if path is None:
-            continue
-        k = key(path)
-        if k in seen and not (k[0] == "inode" and stat.S_ISCHR(path.stat().st_mode)):
-            raise ParameterError(what, str(path), f"a file other than the one of {seen[k]} (both would be "
-                                 "written to one file)" if seen[k] != "--config" else
-                                 "a file other than the --config file (it would be overwritten)")
-        seen[k] = what
+    command.check_distinct(outputs, {"--config": config} if config else None)
 
 
 def summarize(traj, duration: float, path=None) -> dict:
@@ -341,159 +260,20 @@ class _Stop(KeyboardInterrupt):
     the recording's disk running out of space."""
 
 
-class _Signals:
-    """SIGINT, SIGTERM and SIGHUP stop the run cleanly. While ``raising()`` is active (the simulation)
-    the first one raises ``_Stop`` in the main thread; at any other time (setting up, finishing the
-    recording and the summary) it is only remembered, and the run does not start or the finishing goes
-    on. A third signal while finishing gives up on it at once (``os._exit``). A signal that was ignored
-    when the process started (``nohup`` ignores SIGHUP) stays ignored.
-
-    The stop is never raised at the first instruction of a function: that function may be a Python
-    callback of C code (the Python stage friction, a part without a C kernel, called from inside
-    ``mj_step``), where an exception escapes before the callback's own ``try`` and is lost (ctypes only
-    prints it). There the stop is raised by a one-shot trace function at the function's first line,
-    inside its ``try``, which hands it to the loop."""
+class _Signals(command.Signals):
+    """``snake_mj.command.Signals`` for a run: the stop is ``_Stop`` and is raised only while
+    ``raising()`` is active (the simulation); at any other time (setting up, finishing the recording and
+    the summary) a signal is only remembered, and the run does not start or the finishing goes on. A
+    signal that arrived while the modules loaded (``python -m``) counts as the first."""
 
     def __init__(self):
-        self.received: int | None = None
-        self.count = 0
-        self._raising = self._raised = False
-        self._old: dict = {}
-
-    def install(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return   # main() called from a thread: the caller's signals are its own business
-        for signum in globals().get("_EARLY_SIGNALS", ()):   # while the modules loaded (python -m)
-            self.count += 1
-            if self.received is None:
-                self.received = signum
-        for name in STOP_SIGNALS:
-            sig = getattr(signal, name, None)
-            if sig is None or signal.getsignal(sig) is signal.SIG_IGN:
-                continue
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except (OSError, ValueError):
-                pass
-
-    def restore(self) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
-
-    @property
-    def name(self) -> str | None:
-        return signal.Signals(self.received).name if self.received is not None else None
-
-    def _handle(self, signum, frame) -> None:
-        self.count += 1
-        if self.received is None:
-            self.received = signum
-        if self.count == 2:
-            _say(f"{PROG}: {signal.Signals(signum).name}: still finishing the recording and the summary; "
-                 "a third signal gives up on them", sys.stderr)
-        elif self.count >= 3:
-            _say(f"{PROG}: {signal.Signals(signum).name}: giving up; the recording may lack its footer "
-                 "(snake_mj.rrd.repair restores it)", sys.stderr)
-            os._exit(128 + self.received)
-        if self._raising and not self._raised:
-            self._raised = True
-            if _at_function_entry(frame):
-                self._raise_at_next_line(frame)
-                return
-            raise _Stop(self.name)
-
-    def _raise_at_next_line(self, frame) -> None:
-        stop = _Stop(self.name)
-
-        def at_line(f, event, arg):
-            if event == "line" and _opcode(f) == _NOP:   # a `try:` line: its NOP precedes the try
-                return at_line
-            f.f_trace = None
-            sys.settrace(None)
-            raise stop
-
-        sys.settrace(lambda f, event, arg: None)   # tracing on (no other frame is traced)
-        frame.f_trace_lines = True
-        frame.f_trace = at_line
-
-    @contextlib.contextmanager
-    def raising(self):
-        if self.received is not None:
-            raise _Stop(self.name)
-        self._raising = True
-        try:
-            yield
-        finally:
-            self._raising = False
-
-    @contextlib.contextmanager
-    def deferred(self):
-        """Within ``raising()``: a signal during this block is raised when it ends (a block of samples
-        handed to the recorder is then whole: the loop counts it as recorded before handing it over)."""
-        was, self._raising = self._raising, False
-        try:
-            yield
-        finally:
-            self._raising = was
-        if was and self.received is not None and not self._raised:
-            self._raised = True
-            raise _Stop(self.name)
+        super().__init__(PROG, "the recording and the summary", stop=_Stop,
+                         early=tuple(globals().get("_EARLY_SIGNALS", ())),
+                         giving_up="the recording may lack its footer (snake_mj.rrd.repair restores it)")
 
 
-_RESUME, _NOP = dis.opmap.get("RESUME"), dis.opmap.get("NOP")
-
-
-def _opcode(frame) -> int | None:
-    try:
-        return frame.f_code.co_code[frame.f_lasti]
-    except (IndexError, AttributeError):
-        return None
-
-
-def _at_function_entry(frame) -> bool:
-    """True if ``frame`` is at its function's first instruction (RESUME)."""
-    return _RESUME is not None and frame is not None and _opcode(frame) == _RESUME
-
-
-class _Outputs:
-    """stdout and stderr that never raise: a closed pipe (``... | head -1``) silences stdout for the rest
-    of the run; any other failure of stdout (``> /dev/full``) is remembered as a write failure."""
-
-    failed: str | None = None
-
-
-def _say(text: str, stream=None) -> None:
-    """Write one line to ``stream`` (default stdout); never raises."""
-    stream = sys.stdout if stream is None else stream
-    try:
-        stream.write(text + "\n")
-        stream.flush()
-    except BrokenPipeError:
-        _silence(stream)
-    except (OSError, ValueError, AttributeError) as exc:
-        if stream is sys.stdout and _Outputs.failed is None:
-            _Outputs.failed = f"stdout: {getattr(exc, 'strerror', None) or exc}"
-        _silence(stream)
-
-
-def _silence(stream) -> None:
-    """Point ``stream`` at /dev/null (its buffer is dropped), so that later writes and the interpreter's
-    final flush do not fail again."""
-    try:
-        fd = stream.fileno()
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, fd)
-        os.close(devnull)
-    except (OSError, ValueError, AttributeError):
-        pass
-
-
-def _standard_streams() -> None:
-    """A closed stdout or stderr (``>&-``) is None in Python: give it /dev/null."""
-    for name in ("stdout", "stderr"):
-        if getattr(sys, name) is None:
-            setattr(sys, name, open(os.devnull, "w"))
+_Outputs = command._Streams   # stdout's write failure, remembered (``command.say``)
+_say, _silence, _standard_streams = command.say, command.silence, command.standard_streams
 
 
 @contextlib.contextmanager
@@ -561,26 +341,9 @@ def _json_safe(value):
 
 
 def _write_summary(path: Path, summary: dict) -> None:
-    """Write the summary as JSON: to a temporary sibling, flushed to disk, then renamed onto ``path``
-    (onto its file, through a symlink; a previous summary survives a failure); in place for a stream or
-    device (``_in_place``). OSError on failure (the temporary file removed)."""
-    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n"
-    if _in_place(path):
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        return
-    target = Path(os.path.realpath(path))   # through a symlink: the link stays, its file is replaced
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """Write the summary as JSON (``snake_mj.command.write_atomic``: a temporary sibling, flushed to
+    disk, renamed onto ``path``; in place for a stream or device). OSError on failure."""
+    command.write_atomic(path, json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
 
 
 class _Guarded:
@@ -792,8 +555,7 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
     return EXIT_FAILED if failures else code
 
 
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
+_one_line = command.one_line
 
 
 def _isatty(stream) -> bool:
