@@ -485,7 +485,7 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
         record_every = _record_every(args.record_rate, scenario.control_period, scenario.duration)
         _check_resources(scenario, record_every, save, args.record_rate)
         _check_backend(args.controller_backend, scenario)
-        path, polyline = _preflight(scenario, given)
+        path, polyline = _preflight(scenario, given, args.controller_backend)
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
 
@@ -518,9 +518,11 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
                                          controller_backend=args.controller_backend)
         except KeyboardInterrupt:  # before the loop started (a signal while setting up)
             traj = None
-        except Exception as exc:  # noqa: BLE001 - the loop kept what it had (sent to the recorder)
-            failures.append(f"the run failed: {type(exc).__name__}: {_one_line(str(exc))} (the recording keeps "
-                            "the run so far)")
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a part raised (or exited): the loop kept
+            traj = getattr(exc, "trajectory", None)   # what it had (sent to the recorder), and says so
+            at = f" at t = {traj.details.get('t', 0.0):.4f} s" if traj is not None else ""
+            failures.append(f"the run failed{at}: {type(exc).__name__}: {_one_line(str(exc))} (the recording "
+                            "keeps the run so far)")
         finally:
             progress.close()
     if guard is not None and guard.failed:
@@ -531,6 +533,13 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
             recorder.log_outcome(traj, summary={k: v for k, v in told.items()
                                                 if k not in ("scenario", "details", "message", "status")},
                                  explanation=_explanation(traj))
+    if recorder is not None and failures and signals.received is None and (traj is None or not len(traj)) \
+            and not recorder.samples:
+        # it failed before its first sample: an earlier recording at --save stays as it was
+        recorder.discard()
+        failures[0] = failures[0].replace(" (the recording keeps the run so far)", "") + \
+            (f"; nothing was recorded ({save} was left as it was)" if save is not None else "")
+        recorder = save = None
     if recorder is not None:
         why = _close_recorder(recorder, save, signals)
         if why:
@@ -577,7 +586,8 @@ def _summary(traj, scenario: Scenario, save: Path | None, signals: _Signals, fai
                    "details": {}, "duration_requested": scenario.duration, "simulated_time": 0.0,
                    "wall_time": 0.0, "real_time_factor": None, "controller_backend": None, "final_cm": None}
     if failures:
-        summary["status"], summary["message"] = "write_failed" if traj is not None else "failed", failures[0]
+        summary["status"] = "write_failed" if traj is not None and traj.status != "failed" else "failed"
+        summary["message"] = failures[0]
     elif signals.received is not None and summary["status"] == "interrupted":
         summary["message"] = f"{signals.name}" + (f": {summary['message']}" if summary["message"] else "")
     summary["signal"] = signals.name
@@ -656,7 +666,39 @@ def _time_limit(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _preflight(scenario: Scenario, given: list[str]):
+def _simulation(scenario: Scenario, backend: str):
+    """The run's ``Simulation`` (its model compiled, the controller's C form configured and checked), not
+    run."""
+    from snake_mj.sim import Simulation
+
+    return Simulation(scenario.params(), scenario.make_controller(), timestep=scenario.timestep,
+                      control_period=scenario.control_period, integrator=scenario.integrator,
+                      friction=scenario.friction, controller_backend=backend, initial=scenario.initial_state())
+
+
+def _culprit(scenario: Scenario, backend: str) -> str | None:
+    """The key whose value, set back to its default alone, lets ``_simulation`` be built (None if no
+    single key does)."""
+    flat = scenario.flat()
+    defaults = Scenario().flat()
+    for key, value in flat.items():
+        kind, _, name = key.partition(".")
+        if name:
+            part = getattr(scenario, kind)
+            default = type(part)().values().get(name) if flat.get(kind) == part.name else None
+        else:
+            default = defaults.get(key)
+        if default is None or value == default or key in ("heading", "guidance", "gait", "path"):
+            continue
+        try:
+            _simulation(Scenario.from_dict({**flat, key: default}), backend)
+        except (ValueError, ArithmeticError):
+            continue
+        return key
+    return None
+
+
+def _preflight(scenario: Scenario, given: list[str], backend: str = "auto"):
     """The path and its polyline for the recording, after evaluating the parts at the start (within
     PREFLIGHT_TIMEOUT_S): a value that breaks them (an overflow, a division by zero, a non-finite point)
     or makes them too slow to evaluate is a ParameterError naming the values given, before anything is
@@ -674,6 +716,14 @@ def _preflight(scenario: Scenario, given: list[str]):
 
             build_model(scenario.params(), timestep=scenario.timestep, integrator=scenario.integrator,
                         friction_actuators=resolve_friction(scenario.friction) == "actuators")  # compiles
+            try:
+                _simulation(scenario, backend)   # the model with the C form of the controller, checked
+            except ValueError as exc:            # the C configuration refuses a value: which one?
+                key = _culprit(scenario, backend)
+                if key is None:
+                    raise
+                raise ParameterError(key, scenario.flat()[key], f"a value the run can take: with it "
+                                     f"{_one_line(str(exc))} (the values given: {values})") from None
             polyline = scenario.path_polyline()
         if not np.isfinite(polyline).all():
             raise ValueError("the path's points are not finite")

@@ -182,6 +182,10 @@ class Scenario:
             except ParameterError as exc:
                 raise ParameterError(exc.name, exc.value, exc.accepted, related=(other,)) from None
         limits.check_steps(self.duration, self.timestep)
+        if self.friction == "actuators" and (self.mu_t > 0.0 or self.mu_n > 0.0):
+            # velocity actuators are viscous only (snake_mj.sim): refused here, not when the run starts
+            raise ParameterError("friction", self.friction, "'auto', 'native', 'stage' or 'held' when Coulomb "
+                                 "friction is on (the actuators are viscous only)", related=("mu_t", "mu_n"))
         self.params()  # validates the robot
         self.joint_gains()
 

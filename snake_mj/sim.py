@@ -49,7 +49,9 @@ The run stops early, keeping everything computed so far, when the controller rai
 ``snake_mj.ControllerFault`` or numpy.linalg.LinAlgError, or returns non-finite torques (status
 ``"controller_fault"``; the C form reports the same cases by a return code), when the state becomes
 non-finite or MuJoCo warns (``"diverged"``), or on KeyboardInterrupt (``"interrupted"``). Any other
-exception from the controller (a bug in it) propagates, after the loop has cleaned up.
+exception from the controller (a bug in it), SystemExit included, propagates after the loop has cleaned up
+and recorded every sample so far; the exception carries them as ``exc.trajectory`` (status ``"failed"``,
+its message naming the exception and the last instant kept), and the run cannot be advanced further.
 """
 
 from __future__ import annotations
@@ -372,6 +374,13 @@ class Simulation:
             table = self._table
             t_last = table.view(table.rows - 1, table.rows)[0, 0] if table.rows else 0.0
             self._stop("interrupted", f"interrupted at t = {t_last:.4f} s", {})
+        except (Exception, SystemExit) as exc:   # a bug in a part, or a part that exits: stop, then propagate
+            self._wall += time.perf_counter() - started
+            started = time.perf_counter()
+            t_k = self._k * self.control_period      # the instant the loop had reached
+            self._stop("failed", f"t = {t_k:.4f} s: {type(exc).__name__}: {exc}", {"t": t_k})
+            exc.trajectory = self._trajectory(0, self._table.rows)   # what was simulated, for the caller
+            raise
         finally:
             self._wall += time.perf_counter() - started
             if self.recorder is not None and self._table.rows > self._recorded:

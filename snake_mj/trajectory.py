@@ -75,7 +75,8 @@ class Trajectory:
     Attributes:
         table: (T, W) the samples, columns in the order of ``snake_mj.signals.SIGNALS`` (read-only).
         n_links: N.
-        status: "completed", "controller_fault", "diverged" or "interrupted".
+        status: "completed", "controller_fault", "diverged", "interrupted" or "failed" (a part
+            raised; only on the ``trajectory`` of the exception ``simulate`` raises).
         message: why the run stopped early ("" when completed). details: numbers of a fault.
         wall_time: seconds spent in the loop.
         controller_backend: "native" (the controller ran in C), "mixed" (in C with some parts called

@@ -588,6 +588,21 @@ class Recorder:
                 if self.file is not None:
                     self.file.commit()
 
+    def discard(self) -> None:
+        """Close without keeping anything: the sinks are disconnected and the partial file removed, so
+        that a file already at ``save`` (an earlier run's) stays as it was. For a run that failed before
+        its first sample; idempotent, and nothing happens after ``close``."""
+        if self._closed or self._closing:
+            return
+        self._closing = True
+        try:
+            with contextlib.suppress(Exception):
+                self._disconnect()
+        finally:
+            self._closed = True
+            if self.file is not None:
+                self.file.discard()
+
     def _log_unreported(self) -> None:
         if self._count:
             span = f"{self._count} samples from t = {self._first_t:.4f} s to t = {self._last_t:.4f} s"

@@ -19,6 +19,7 @@ lock, only its partial file.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -146,6 +147,18 @@ class RecordingFile:
                 self.sync()
                 os.replace(self.partial, self.target)
                 _fsync(self.target.parent if str(self.target.parent) else ".")
+        finally:
+            self._unlock()
+
+    def discard(self) -> None:
+        """Remove the partial file and release the lock, leaving the target as it was (idempotent): for
+        a run that failed before it simulated anything."""
+        if self.committed:
+            return
+        self.committed = True
+        try:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.partial)
         finally:
             self._unlock()
 
