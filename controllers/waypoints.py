@@ -33,6 +33,7 @@ import numpy as np
 
 from .parts import param, register
 from .paths import Path, _gamma_array, _optional_finite, _point2, _wrap_pi
+from snake_mj.limits import WAYPOINTS_MAX, check_count
 from snake_mj.params import ParameterError, check_finite
 
 __all__ = ["LINE", "ARC", "Waypoints"]
@@ -63,6 +64,7 @@ class Waypoints(Path):
         super().__post_init__()
         if len(self.points) < 2:
             raise ParameterError(self.qualified("points"), self.points, "at least two points [[x, y], ...]")
+        check_count(self.qualified("points"), len(self.points), WAYPOINTS_MAX, "waypoints")
         self.pieces  # noqa: B018 - validates the geometry
 
     # -- the pieces

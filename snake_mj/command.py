@@ -321,9 +321,9 @@ def _reap(pid: int) -> None:
 def end_children(keep: set[int] = frozenset(), grace: float = CHILD_GRACE_S) -> list[int]:
     """End the child processes of this process (and theirs) not in ``keep``: SIGTERM, then SIGKILL for
     those alive after ``grace`` seconds; returns the pids that had to be ended. The multiprocessing
-    resource tracker (which ignores SIGTERM) is asked to stop first."""
-    tracker = _stop_resource_tracker(keep)
-    pids = [p for c in sorted(children() - set(keep)) for p in (c, *_descendants(c))]
+    resource tracker is left to end by itself (``_resource_tracker``)."""
+    tracker = _resource_tracker()
+    pids = [p for c in sorted(children() - set(keep) - {tracker}) for p in (c, *_descendants(c))]
     for pid in pids:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGTERM)
@@ -346,32 +346,28 @@ def end_children(keep: set[int] = frozenset(), grace: float = CHILD_GRACE_S) -> 
             while _alive(pid) and time.monotonic() < end:
                 _reap(pid)
                 time.sleep(0.01)
-    return pids + ([tracker] if tracker else [])
+    return pids
 
 
-def _stop_resource_tracker(keep) -> int | None:
-    """Stop this process's multiprocessing resource tracker if this command started it (not in
-    ``keep``); returns its pid, or None."""
-    try:
-        from multiprocessing import resource_tracker
-    except ImportError:
-        return None
-    tracker = getattr(resource_tracker, "_resource_tracker", None)
-    pid = getattr(tracker, "_pid", None)
-    if pid is None or pid in keep or not hasattr(tracker, "_stop"):
-        return None
-    with contextlib.suppress(Exception):
-        tracker._stop()          # closes its pipe and waits: the tracker ends when it reads EOF
-    return pid
+def _resource_tracker() -> int | None:
+    """The pid of this process's multiprocessing resource tracker, or None. It is not ended here: it ends
+    by itself when the last process holding its pipe (this one, once the workers are gone) exits, and
+    it must outlive this process's own semaphores (it would unlink them under it)."""
+    tracker = getattr(sys.modules.get("multiprocessing.resource_tracker"), "_resource_tracker", None)
+    return getattr(tracker, "_pid", None)
 
 
 _IN_TASK = False
+_HELD: list = []     # while a worker sets something up (``task_scope(hold=True)``): the signal, raised after
 
 
 def _worker_sigterm(signum, frame):
-    if _IN_TASK:
-        raise Interrupted(signum)
-    os._exit(128 + signum)
+    if not _IN_TASK:
+        os._exit(128 + signum)
+    if _HELD:
+        _HELD[0] = signum
+        return
+    raise Interrupted(signum)
 
 
 def worker_init() -> None:
@@ -387,10 +383,21 @@ def worker_init() -> None:
 
 
 @contextlib.contextmanager
-def task_scope():
+def task_scope(hold: bool = False):
     """In a worker (``worker_init``): SIGTERM during this block raises ``Interrupted`` (a run finishes
-    its recording); outside it, SIGTERM ends the worker at once."""
+    its recording); outside it, SIGTERM ends the worker at once. Nested with ``hold=True`` (setting up
+    what the run's ``finally`` cleans, e.g. opening a recording): the signal is raised when the inner
+    block ends."""
     global _IN_TASK
+    if hold:
+        _HELD.append(None)
+        try:
+            yield
+        finally:
+            signum = _HELD.pop()
+        if signum is not None:
+            raise Interrupted(signum)
+        return
     _IN_TASK = True
     try:
         yield
@@ -403,9 +410,7 @@ def stop_pool(pool, grace: float = CHILD_GRACE_S) -> None:
     workers (a task inside ``task_scope`` then ends as interrupted and returns), each waited for at most
     ``grace`` seconds, then killed."""
     processes = list(getattr(pool, "_processes", None) or {})   # the stdlib has no public list before 3.14
-    for future in list(getattr(pool, "_pending_work_items", {}).values()):
-        with contextlib.suppress(Exception):
-            future.future.cancel()
+    pool.shutdown(wait=False, cancel_futures=True)   # queued tasks cancelled; each worker exits after its task
     for pid in processes:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGTERM)

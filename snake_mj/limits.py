@@ -18,6 +18,17 @@ Each limit is a module constant, checked where the value enters (``SnakeParams``
   CLI's ``--record-rate``) for longer runs; a program may raise the constant itself
   (``snake_mj.limits.SAMPLE_BYTES_MAX = ...``), the available memory still bounds it.
 
+Bounds of the commands' plans and inputs (checked before any work starts, ``--dry-run`` included):
+
+* ``WAYPOINTS_MAX`` = 10000 points of a waypoint path (its pieces are searched per step).
+* ``OBSTACLES_MAX`` = 1000 obstacles in one scenario (for the obstacle scenarios).
+* ``SWEEP_RUNS_MAX`` = 100000 runs in one sweep plan, counted from the spec's axes before any run's
+  scenario is built (each is checked before anything runs: about 1 ms a run); and the plan's memory
+  (``PLAN_BYTES_PER_RUN`` a run, measured) at most ``AVAILABLE_FRACTION`` of the available memory.
+* ``WORKERS_PER_CORE_MAX`` = 4 worker processes per core for ``--workers`` (each worker is a process
+  running one simulation at a time: more than a few per core only adds memory and switching).
+* ``SCHEDULER_TIMEOUT_S`` = 10 s for a Dask scheduler (``--scheduler``) to answer as Dask.
+
 ``docs/reliability.md`` lists these limits with what happens at each.
 """
 
@@ -25,15 +36,23 @@ from __future__ import annotations
 
 from snake_mj.params import ParameterError
 
-__all__ = ["AVAILABLE_FRACTION", "CONTROL_PERIOD_MAX", "N_LINKS_MAX", "SAMPLE_BYTES_MAX", "STEPS_MAX",
-           "TIMESTEP_MAX", "TIMESTEP_MIN", "available_memory", "check_control_period", "check_sample_memory",
-           "check_steps", "check_timestep", "kept_rows", "row_bytes", "sample_memory_limit"]
+__all__ = ["AVAILABLE_FRACTION", "CONTROL_PERIOD_MAX", "N_LINKS_MAX", "OBSTACLES_MAX", "PLAN_BYTES_PER_RUN",
+           "SAMPLE_BYTES_MAX", "SCHEDULER_TIMEOUT_S", "STEPS_MAX", "SWEEP_RUNS_MAX", "TIMESTEP_MAX", "TIMESTEP_MIN",
+           "WAYPOINTS_MAX", "WORKERS_PER_CORE_MAX", "available_memory", "check_control_period", "check_count",
+           "check_plan", "check_sample_memory", "check_steps", "check_timestep", "check_workers", "kept_rows",
+           "row_bytes", "sample_memory_limit"]
 
 N_LINKS_MAX = 200
 TIMESTEP_MIN = 1e-6      # [s]
 TIMESTEP_MAX = 1.0       # [s]
 CONTROL_PERIOD_MAX = 10.0  # [s]
 STEPS_MAX = 10**10
+WAYPOINTS_MAX = 10_000
+OBSTACLES_MAX = 1_000
+SWEEP_RUNS_MAX = 100_000
+PLAN_BYTES_PER_RUN = 8 * 2**10   # [B] measured: about 3 KiB a run of a 3-axis plan; with room for longer axes
+WORKERS_PER_CORE_MAX = 4
+SCHEDULER_TIMEOUT_S = 10.0       # [s]
 SAMPLE_BYTES_MAX = 4 * 2**30
 AVAILABLE_FRACTION = 0.5
 
@@ -63,6 +82,44 @@ def check_steps(duration: float, timestep: float, name: str = "duration") -> int
                              f"({timestep:g} s), i.e. a duration <= {STEPS_MAX * timestep:g} s "
                              "(snake_mj.limits)", related=("timestep",))
     return int(round(steps))
+
+
+def check_count(name: str, count: int, most: int, what: str) -> int:
+    """``count`` if at most ``most``, else ParameterError naming ``name`` and the limit (``what``: of what,
+    e.g. "waypoints")."""
+    if not count <= most:
+        raise ParameterError(name, count, f"at most {most} {what} (snake_mj.limits)")
+    return count
+
+
+def check_workers(workers: int, name: str = "--workers") -> int:
+    """``workers`` if it is an integer in [1, WORKERS_PER_CORE_MAX x the cores], else ParameterError."""
+    import os
+
+    from snake_mj.params import check_int
+
+    workers = check_int(name, workers, 1)
+    cores = os.cpu_count() or 1
+    most = WORKERS_PER_CORE_MAX * cores
+    if workers > most:
+        raise ParameterError(name, workers, f"at most {most} worker processes ({WORKERS_PER_CORE_MAX} per core, "
+                             f"{cores} cores; snake_mj.limits.WORKERS_PER_CORE_MAX)")
+    return workers
+
+
+def check_plan(runs: int, name: str = "spec") -> int:
+    """``runs`` if a plan of that many runs is within SWEEP_RUNS_MAX and its memory (PLAN_BYTES_PER_RUN a
+    run) within AVAILABLE_FRACTION of the available memory; else ParameterError. Called with the count
+    computed from the axes, before the plan is built."""
+    if not runs <= SWEEP_RUNS_MAX:
+        raise ParameterError(name, runs, f"a plan of at most {SWEEP_RUNS_MAX} runs (snake_mj.limits."
+                             "SWEEP_RUNS_MAX); split the sweep into several specs")
+    need = runs * PLAN_BYTES_PER_RUN
+    avail = available_memory()
+    if avail is not None and need > AVAILABLE_FRACTION * avail:
+        raise ParameterError(name, runs, f"a plan whose memory fits: {runs} runs need about {_gib(need)}, more "
+                             f"than {AVAILABLE_FRACTION:g} of the {_gib(avail)} available")
+    return runs
 
 
 def row_bytes(n_links: int) -> int:

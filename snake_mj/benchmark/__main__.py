@@ -1,56 +1,96 @@
-"""``python -m snake_mj.benchmark --out DIR``: see ``snake_mj.benchmark``."""
+"""``python -m snake_mj.benchmark --out DIR``: see ``snake_mj.benchmark``.
+
+Exit status (``snake_mj.command``, docs/reliability.md): 0 done (whatever the targets say); 1 a failure
+(one line); 2 invalid input (``--out``, ``--doc``, ``--workers``, matplotlib missing: nothing written);
+130, 143, 129 stopped by SIGINT, SIGTERM, SIGHUP (the workers stopped, the runs in flight finished as
+interrupted with their recordings; ``benchmark.json`` is written only by a whole benchmark, so the same
+command runs it again).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
+from pathlib import Path
 
-from snake_mj.benchmark import run_benchmark, write_doc
-from snake_mj.params import ParameterError
+from snake_mj import command
 
-EXIT_OK, EXIT_USAGE = 0, 2
+EXIT_OK, EXIT_USAGE = command.EXIT_OK, command.EXIT_USAGE
+PROG = "python -m snake_mj.benchmark"
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m snake_mj.benchmark",
-                                description="The field's path-following laws x paths x cases, on all cores.")
+def _parser() -> command.ArgumentParser:
+    p = command.ArgumentParser(prog=PROG,
+                               description="The field's path-following laws x paths x cases, on all cores.")
     p.add_argument("--out", required=True, metavar="DIR", help="benchmark.json, the figures, runs/*.rrd")
-    p.add_argument("--doc", metavar="FILE", help="also render the report (Markdown) here")
+    p.add_argument("--doc", metavar="FILE", help="also render the report (Markdown) here (not a file the "
+                                                 "benchmark writes in DIR)")
     p.add_argument("--quick", action="store_true", help="a small version for tests (not the benchmark)")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the CPU count)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the CPU count; at "
+                                                            "most snake_mj.limits.WORKERS_PER_CORE_MAX per core)")
     p.add_argument("--no-rrd", action="store_true", help="do not write the .rrd recordings")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if args.workers is not None and args.workers < 1:
-        parser.exit(EXIT_USAGE, f"{parser.prog}: error: --workers = {args.workers} is invalid; accepted: >= 1\n")
+def _written_by_the_benchmark(rel: Path) -> bool:
+    """True for a path (relative to --out) the benchmark writes: benchmark.json, a figure, runs/..."""
+    return rel.parts[:1] == ("runs",) or (len(rel.parts) == 1 and (rel.name == "benchmark.json"
+                                                                  or rel.suffix == ".png"))
+
+
+def _checked(args):
+    """The inputs and outputs, checked before anything is written (ParameterError otherwise)."""
+    from snake_mj import limits
+    from snake_mj.benchmark.figures import require_matplotlib
+
+    if args.workers is not None:
+        limits.check_workers(args.workers)
+    require_matplotlib()
+    out = Path(args.out)
+    if args.doc:
+        command.check_output(args.doc, "--doc")
+        command.check_distinct({"--doc": Path(args.doc)},
+                               within={"--out": (out, _written_by_the_benchmark)})
+    command.check_output_dir(out, "--out")
+    for name in ("benchmark.json", "runs"):
+        if (out / name).exists() and (out / name).is_dir() == (name == "benchmark.json"):
+            from snake_mj.params import ParameterError
+
+            raise ParameterError("--out", str(out), f"a directory whose {name} is a "
+                                 f"{'file' if name == 'benchmark.json' else 'directory'}")
+    return out
+
+
+def _body(argv, signals) -> int:
+    args = _parser().parse_args(argv)
+    out = _checked(args)
+    from snake_mj.benchmark import run_benchmark, write_doc
+
     started = time.perf_counter()
 
     def progress(done, total, result):
         if not args.quiet:
             r = result["record"]
             e = r["last_quarter_mean_abs_cross_track"]
-            print(f"[{done}/{total}] {r['id']}: {r['status']}, last-quarter mean |e| = "
-                  + ("n/a" if e is None else f"{e * 1000:.3g} mm")
-                  + f" ({time.perf_counter() - started:.0f} s)", flush=True)
+            command.say(f"[{done}/{total}] {r['id']}: {r['status']}, last-quarter mean |e| = "
+                        + ("n/a" if e is None else f"{e * 1000:.3g} mm")
+                        + f" ({time.perf_counter() - started:.0f} s)")
 
-    try:
-        data = run_benchmark(args.out, quick=args.quick, workers=args.workers, rrd=not args.no_rrd,
-                             progress=progress)
-    except ParameterError as exc:
-        parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
+    data = run_benchmark(out, quick=args.quick, workers=args.workers, rrd=not args.no_rrd, progress=progress)
     if args.doc:
-        write_doc(data, args.doc, args.out)
+        with signals.deferred():
+            write_doc(data, args.doc, out)
     if not args.quiet:
         for name, t in data["targets"].items():
-            print(f"target {name}: {t['measured']}: " + {True: "met", False: "not met", None: "not run"}[t["met"]])
-        print(f"{data['runs']} runs in {data['wall_time']:.0f} s on {data['workers']} workers")
+            command.say(f"target {name}: {t['measured']}: "
+                        + {True: "met", False: "not met", None: "not run"}[t["met"]])
+        command.say(f"{data['runs']} runs in {data['wall_time']:.0f} s on {data['workers']} workers")
     return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    return command.Command(PROG, "the benchmark's outputs").main(_body, argv)
 
 
 if __name__ == "__main__":

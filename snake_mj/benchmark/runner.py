@@ -4,7 +4,9 @@ A run is ``Scenario.simulate`` (the C form of the controller inside ``mj_step``,
 with the samples kept every ``SAMPLE_EVERY`` control periods (100 Hz), a ``snake_mj.recording.Recorder``
 writing ``DIR/runs/<id>.rrd``, and ``snake_mj.metrics.run_metrics`` for its record. The runs go to a
 ``concurrent.futures.ProcessPoolExecutor`` with the "spawn" context, one worker per core by default; each
-returns its record and a thinned trace (CM and cross-track error) for the figures.
+returns its record and a thinned trace (CM and cross-track error) for the figures. The workers start with
+``snake_mj.command.worker_init``: Ctrl-C and SIGTERM stop the driver, which stops its workers (a run in
+flight ends as interrupted with its recording finished); a killed driver takes its workers with it.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from snake_mj import command
 from snake_mj.metrics import METRIC_KEYS, run_metrics
 
 __all__ = ["RECORD_KEYS", "SAMPLE_EVERY", "TRACE_EVERY", "run_all", "run_one", "task"]
@@ -29,18 +32,25 @@ RECORD_KEYS = ("id", "law", "heading_law", "guidance", "path", "case", "status",
 
 def run_one(task: dict) -> dict:
     """One run: ``task`` = {"id", "law", "path", "case", "scenario" (``Scenario.to_dict()``), "rrd" (a path or
-    None)}; returns {"record": ..., "trace": {"t", "cm", "e"}} (plain lists)."""
+    None)}; returns {"record": ..., "trace": {"t", "cm", "e"}} (plain lists). In a worker, SIGTERM ends the
+    run as interrupted, with its recording finished (``snake_mj.command.task_scope``)."""
+    with command.task_scope():
+        return _run_one(task)
+
+
+def _run_one(task: dict) -> dict:
     from snake_mj.recording import Recorder
     from snake_mj.scenario import Scenario
 
     scenario = Scenario.from_dict(task["scenario"])
     params = scenario.params()
     recorder = None
-    if task["rrd"] is not None:
-        Path(task["rrd"]).parent.mkdir(parents=True, exist_ok=True)
-        recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
-                            path_polyline=scenario.path_polyline(), save=task["rrd"], geometry_every=10)
     try:
+        with command.task_scope(hold=True):   # a SIGTERM meanwhile ends the run once the recording is open
+            if task["rrd"] is not None:
+                Path(task["rrd"]).parent.mkdir(parents=True, exist_ok=True)
+                recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
+                                    path_polyline=scenario.path_polyline(), save=task["rrd"], geometry_every=10)
         traj = scenario.simulate(recorder=recorder, sample_every=SAMPLE_EVERY)
     finally:
         if recorder is not None:
@@ -71,7 +81,10 @@ def run_all(tasks: list[dict], workers: int | None = None, progress=None) -> lis
     results: list[dict | None] = [None] * len(tasks)
     # longest first (the sine and waypoint paths cost more per step), so the pool ends together
     order = sorted(range(len(tasks)), key=lambda i: tasks[i]["path"] not in ("sine", "waypoints"))
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=command.worker_init)
+    futures = {}
+    try:
         futures = {pool.submit(run_one, tasks[i]): i for i in order}
         done = 0
         for future in as_completed(futures):
@@ -80,5 +93,22 @@ def run_all(tasks: list[dict], workers: int | None = None, progress=None) -> lis
             done += 1
             if progress is not None:
                 progress(done, len(tasks), results[i])
+    except KeyboardInterrupt as exc:
+        # a signal (snake_mj.command): the runs in flight end as interrupted, their recordings finished
+        command.stop_pool(pool)
+        for future, i in futures.items():
+            if results[i] is None and future.done() and not future.cancelled() and future.exception() is None:
+                results[i] = future.result()
+        finished = sum(r is not None and r["record"]["status"] != "interrupted" for r in results)
+        cut = sum(r is not None and r["record"]["status"] == "interrupted" for r in results)
+        exc.kept = (f"{finished} of {len(tasks)} runs had finished" + (f", {cut} were cut short" if cut else "")
+                    + "; their recordings are finished; benchmark.json is written only by a whole benchmark "
+                    "(an earlier one is left as it was): the same command runs it again")
+        exc.results = results
+        raise
+    except BaseException:
+        command.stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
     return results
 
