@@ -126,6 +126,13 @@ def standard_streams() -> None:
             setattr(sys, name, open(os.devnull, "w"))
 
 
+def _isatty(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with its usage and a one-line error on stderr, exit status 2, never a traceback."""
 
@@ -579,9 +586,9 @@ def write_atomic(path, data: bytes | str) -> Path:
     return path
 
 
-def set_aside(path, folder, why: str, prog: str = "") -> Path:
+def set_aside(path, folder, why: str, prog: str = "", quiet: bool = False) -> Path:
     """Move the corrupt output ``path`` of an earlier run into ``folder`` (created) under a name that
-    says when, and say so in one line on stderr; returns the new path. The command then redoes what
+    says when, and say so in one line on stderr (unless ``quiet``: the caller says it); returns the new path. The command then redoes what
     the file held."""
     path, folder = Path(path), Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -592,8 +599,9 @@ def set_aside(path, folder, why: str, prog: str = "") -> Path:
         n += 1
         target = folder / f"{path.name}.corrupt-{stamp}-{n}"
     os.replace(path, target)
-    say(f"{prog + ': ' if prog else ''}warning: {path} is corrupt ({one_line(why)}); moved to {target}, and "
-        "its work is redone", sys.stderr)
+    if not quiet:
+            say(f"{prog + ': ' if prog else ''}warning: {path} is corrupt ({one_line(why)}); moved to {target}, and "
+            "its work is redone", sys.stderr)
     return target
 
 

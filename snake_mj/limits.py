@@ -23,8 +23,9 @@ Bounds of the commands' plans and inputs (checked before any work starts, ``--dr
 * ``WAYPOINTS_MAX`` = 10000 points of a waypoint path (its pieces are searched per step).
 * ``OBSTACLES_MAX`` = 1000 obstacles in one scenario (for the obstacle scenarios).
 * ``SWEEP_RUNS_MAX`` = 100000 runs in one sweep plan, counted from the spec's axes before any run's
-  scenario is built (each is checked before anything runs: about 1 ms a run); and the plan's memory
-  (``PLAN_BYTES_PER_RUN`` a run, measured) at most ``AVAILABLE_FRACTION`` of the available memory.
+  scenario is built (each run's scenario is then checked before anything runs: measured 0.5 ms a run,
+  10^4 runs planned in 7 s, so 10^5 in about a minute); and the plan's memory (``PLAN_BYTES_PER_RUN`` a
+  run) at most ``AVAILABLE_FRACTION`` of the available memory.
 * ``WORKERS_PER_CORE_MAX`` = 4 worker processes per core for ``--workers`` (each worker is a process
   running one simulation at a time: more than a few per core only adds memory and switching).
 * ``SCHEDULER_TIMEOUT_S`` = 10 s for a Dask scheduler (``--scheduler``) to answer as Dask.
@@ -50,7 +51,7 @@ STEPS_MAX = 10**10
 WAYPOINTS_MAX = 10_000
 OBSTACLES_MAX = 1_000
 SWEEP_RUNS_MAX = 100_000
-PLAN_BYTES_PER_RUN = 8 * 2**10   # [B] measured: about 3 KiB a run of a 3-axis plan; with room for longer axes
+PLAN_BYTES_PER_RUN = 2 * 2**10   # [B] measured: < 1 KiB a run (10^4 runs of 4 axes: +1 MiB resident)
 WORKERS_PER_CORE_MAX = 4
 SCHEDULER_TIMEOUT_S = 10.0       # [s]
 SAMPLE_BYTES_MAX = 4 * 2**30

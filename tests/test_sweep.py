@@ -4,7 +4,7 @@ one in this process."""
 import numpy as np
 import pytest
 
-from snake_mj import ParameterError
+from snake_mj import ParameterError, native
 from snake_mj.scenario import Scenario
 from snake_mj.sweep import SweepError, sweep
 
@@ -49,13 +49,15 @@ def test_a_run_that_stops_early_is_a_result():
     assert runs[0].status == "controller_fault" and runs[1].completed
 
 
+@pytest.mark.skipif(not native.available(), reason="the C configuration is what refuses the value")
 def test_a_run_that_raises_keeps_the_others():
-    # simulate refuses the friction actuators with Coulomb friction (the scenario does not check it)
-    bad = Scenario(duration=1.0, friction="actuators", mu_t=0.1, mu_n=0.1)
+    # the C form's configuration refuses the filter of zeta_f = 1e308 when the run starts (the scenario's
+    # own checks accept it; the command line's preflight refuses it before the outputs)
+    bad = Scenario.from_dict({"duration": 1.0, "heading": {"law": "cascaded", "zeta_f": 1e308}})
     with pytest.raises(SweepError) as err:
         sweep([GRID[0], bad], processes=2)
     assert set(err.value.errors) == {1} and "scenario 1" in str(err.value)
-    assert isinstance(err.value.errors[1], ParameterError)
+    assert isinstance(err.value.errors[1], ValueError) and "refuses its configuration" in str(err.value.errors[1])
     _same(err.value.results[0], GRID[0].simulate(sample_every=10))
     assert err.value.results[1] is None
 

@@ -21,9 +21,7 @@ import math
 import time
 from pathlib import Path
 
-import pyarrow.parquet as pq
-
-from snake_mj.sweep.engines import WorkerLost, make_engine
+from snake_mj.sweep.engines import WorkerLost, check_engine, make_engine
 from snake_mj.sweep.spec import Run, Spec, load_spec
 from snake_mj.sweep.store import OutputDir
 from snake_mj.sweep.waves import Waves
@@ -85,7 +83,8 @@ def auto_chunk_size(pending: int, capacity: int) -> int:
 
 
 def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | None = None,
-              scheduler: str | None = None, chunk_size: int | None = None, progress=None) -> SweepSummary:
+              scheduler: str | None = None, chunk_size: int | None = None, progress=None,
+              warn=None) -> SweepSummary:
     """Run the spec's runs that ``out`` does not hold yet; return the session's ``SweepSummary``.
 
     Args:
@@ -96,6 +95,8 @@ def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | Non
             Dask if installed, else the local pool; "dask"; "local"), closed at the end.
         chunk_size: runs per task (default: the spec's, else about four chunks per worker, at most 64).
         progress: called as ``progress(done, total)`` after every chunk, or None.
+        warn: called with one line when a corrupt file of an earlier session is set aside (default: a
+            ``UserWarning``).
 
     Raises:
         ParameterError: a bad spec or output directory (before anything runs).
@@ -104,9 +105,11 @@ def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | Non
             session's ``summary``. Every chunk finished before it is in ``out``.
     """
     spec = spec if isinstance(spec, Spec) else load_spec(spec)
-    store = OutputDir(out, spec).open()
     own_engine = isinstance(engine, str)
     kind, engine = (engine, None) if own_engine else (None, engine)
+    if own_engine:   # before OUT is touched: a scheduler that does not answer leaves nothing behind
+        check_engine(kind, workers, scheduler)
+    store = OutputDir(out, spec, warn=warn).open()
     start = time.perf_counter()
     summary, failed = None, False
     try:
@@ -142,7 +145,8 @@ def _finish(summary: SweepSummary, store: OutputDir, start: float) -> None:
     summary.wall = time.perf_counter() - start
     statuses = collections.Counter()
     for p in store.runs.glob("part-*.parquet"):
-        statuses.update(pq.read_table(p, columns=["status"]).column("status").to_pylist())
+        column = store.read_column(p, "status")
+        statuses.update(column or [])
     summary.statuses = dict(statuses)
     store.log_session({"ended": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "engine": summary.engine,
                        "ran": summary.ran, "done": summary.done, "planned": summary.planned,

@@ -16,7 +16,8 @@ A worker that dies is restarted by its nanny and its task rescheduled on another
 ``KilledWorker`` (here ``WorkerLost(exhausted=True)``).
 
 ``LocalEngine``: the no-dependency fallback, ``concurrent.futures.ProcessPoolExecutor`` with spawned
-workers that ignore SIGINT (Ctrl-C stops the driver, which then ends them). A worker that dies breaks
+workers started by ``snake_mj.command.worker_init``: they ignore SIGINT (Ctrl-C stops the driver, which
+then ends them) and die with their driver (a SIGKILLed driver leaves none). A worker that dies breaks
 the pool (every task in flight fails with ``WorkerLost(exhausted=False)``); the next ``submit`` starts a
 new pool, and the driver resubmits.
 """
@@ -26,9 +27,11 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
-import signal
 
-__all__ = ["DaskEngine", "LocalEngine", "WorkerLost", "dask_available", "make_engine"]
+from snake_mj import command
+
+__all__ = ["DaskEngine", "LocalEngine", "WorkerLost", "check_engine", "dask_available", "make_engine",
+           "probe_scheduler"]
 
 
 class WorkerLost(RuntimeError):
@@ -73,9 +76,62 @@ def make_engine(engine: str = "auto", workers: int | None = None, scheduler: str
 
 
 def _default_workers(workers: int | None) -> int:
-    from snake_mj.params import check_int
+    from snake_mj.limits import check_workers
 
-    return check_int("--workers", workers if workers is not None else os.cpu_count() or 1, 1)
+    return check_workers(workers if workers is not None else os.cpu_count() or 1)
+
+
+def check_engine(engine: str = "auto", workers: int | None = None, scheduler: str | None = None) -> None:
+    """ParameterError before anything is started or written: the choices of ``make_engine`` (which engine,
+    ``--workers`` within ``snake_mj.limits.check_workers``), and a ``scheduler`` (or
+    ``DASK_SCHEDULER_ADDRESS``) that answers as a Dask scheduler within ``limits.SCHEDULER_TIMEOUT_S``."""
+    from snake_mj.params import ParameterError
+
+    scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+    if engine not in ("auto", "dask", "local"):
+        raise ParameterError("engine", engine, "one of auto, dask, local")
+    if workers is not None:
+        _default_workers(workers)
+    if scheduler and engine != "local" and dask_available():
+        probe_scheduler(scheduler)
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> dict:
+    """The identity of the Dask scheduler at ``address`` (its ``identity`` call), asked within ``timeout``
+    seconds (default ``snake_mj.limits.SCHEDULER_TIMEOUT_S``); ParameterError("--scheduler", ...) in one
+    line if the address is not one, nothing listens there, or what answers is not a Dask scheduler."""
+    import asyncio
+
+    from snake_mj.limits import SCHEDULER_TIMEOUT_S
+    from snake_mj.params import ParameterError
+
+    timeout = SCHEDULER_TIMEOUT_S if timeout is None else timeout
+    accepted = f"the address of a Dask scheduler that answers within {timeout:g} s (tcp://HOST:PORT)"
+    from distributed.comm import parse_address
+    from distributed.core import rpc
+
+    try:
+        scheme, loc = parse_address(address)
+        host, _, port = loc.rpartition(":")
+        if scheme in ("tcp", "tls") and not (host and port.isdigit()):
+            raise ValueError("HOST:PORT expected")
+    except (ValueError, TypeError) as exc:
+        raise ParameterError("--scheduler", address, f"{accepted}; it is not an address ({exc})") from None
+
+    async def ask():
+        async with rpc(address, timeout=timeout) as scheduler:
+            return await scheduler.identity()
+
+    try:
+        identity = asyncio.run(asyncio.wait_for(ask(), timeout))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise ParameterError("--scheduler", address, f"{accepted}; it did not answer as Dask in time") from None
+    except Exception as exc:  # noqa: BLE001 - refused connection, a protocol that is not Dask's, ...
+        raise ParameterError("--scheduler", address, f"{accepted}; {type(exc).__name__}: "
+                             f"{' '.join(str(exc).split())[:200]}") from None
+    if not isinstance(identity, dict) or identity.get("type") != "Scheduler":
+        raise ParameterError("--scheduler", address, f"{accepted}; what answers is not a Dask scheduler")
+    return identity
 
 
 class DaskEngine:
@@ -157,10 +213,6 @@ class _Completed:
                 yield future
 
 
-def _ignore_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class LocalEngine:
     """Tasks on spawned worker processes of this machine (see the module docstring)."""
 
@@ -180,7 +232,7 @@ class LocalEngine:
     def _current(self) -> concurrent.futures.ProcessPoolExecutor:
         if self._pool is None:
             self._pool = concurrent.futures.ProcessPoolExecutor(
-                self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint)
+                self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=command.worker_init)
         return self._pool
 
     def submit(self, key: str, fn, *args):

@@ -172,6 +172,7 @@ def parse_spec(text: str, code: str | None = None, source: str = "spec") -> Spec
             raise ParameterError(str(key), data[key], "a section: " + ", ".join(f"[{s}]" for s in SECTIONS))
     options = _options(data.get("sweep", {}))
     base = data.get("base", {})
+    _check_size(data)
     sections: list[tuple[str, list[str], list[tuple]]] = []  # (section, axis names, rows)
     for name, builder in (("grid", _grid), ("zip", _zip), ("random", _random)):
         if name in data:
@@ -236,6 +237,34 @@ def _run_error(exc: ParameterError, base: dict, axes: tuple, values: tuple, wher
         accepted += f" (scenario key {exc.name})"
     run = ", ".join(f"{a}={v!r}" for a, v in zip(axes, values))
     return ParameterError(key, exc.value, f"{accepted} (run {i}" + (f": {run})" if run else ")"))
+
+
+def _check_size(data: dict) -> int:
+    """The number of runs the spec's axes make (before duplicates are dropped), counted from the lengths of
+    the axes without building anything; ParameterError naming the largest factor when the plan passes
+    ``snake_mj.limits.check_plan`` (SWEEP_RUNS_MAX runs, the plan's memory)."""
+    from snake_mj import limits
+
+    factors: list[tuple[str, int]] = []
+    for name, value in _flatten(data.get("grid", {})):
+        if isinstance(value, list):
+            factors.append((f"grid.{name}", len(value)))
+    zipped = [(f"zip.{n}", len(v)) for n, v in _flatten(data.get("zip", {})) if isinstance(v, list)]
+    if zipped:
+        factors.append(zipped[0])
+    samples = data.get("random", {}).get("samples") if isinstance(data.get("random"), dict) else None
+    if isinstance(samples, int) and not isinstance(samples, bool) and samples > 0:
+        factors.append(("random.samples", samples))
+    runs = math.prod(n for _, n in factors) if factors else 1
+    if factors:
+        name = max(factors, key=lambda f: f[1])[0]
+        try:
+            limits.check_plan(runs, name)
+        except ParameterError as exc:
+            shown = " x ".join(f"{n} ({k})" for k, n in factors)
+            raise ParameterError(name, dict(factors)[name], f"{exc.accepted}; this spec makes {shown} = "
+                                 f"{runs} runs") from None
+    return runs
 
 
 def _options(table: dict) -> dict:

@@ -6,6 +6,7 @@
     OUT/trajectories/...       the same for the downsampled trajectories, when the spec asks for them
     OUT/sessions.jsonl         one line per session (command run): when, engine, runs done
     OUT/.lock                  held (``flock``) while a driver writes OUT
+    OUT/corrupt/               files of an earlier session that could not be read, set aside (their runs redone)
 
 ``pyarrow.parquet.read_table("OUT/runs")`` reads the whole table (files starting with "." are not
 read: that is where a chunk is written before its rename). A chunk is written to ``.tmp-...``, flushed
@@ -68,8 +69,9 @@ def read_runs(out) -> pa.Table:
 class OutputDir:
     """One sweep's output directory, held by this process (``flock`` on ``OUT/.lock``) while open."""
 
-    def __init__(self, path, spec):
+    def __init__(self, path, spec, warn=None):
         self.path = Path(path)
+        self.warn = warn
         self.spec = spec
         self.schema = runs_schema(spec.axes, spec.axis_types)
         self.runs = self.path / "runs"
@@ -167,7 +169,9 @@ class OutputDir:
         seen: set[str] = set()
         plan = {r.run_id for r in self.spec.runs}
         for p in sorted(self.runs.glob("part-*.parquet")):
-            ids = pq.read_table(p, columns=["run_id"]).column("run_id").to_pylist()
+            ids = self.read_column(p, "run_id")
+            if ids is None:
+                continue      # corrupt: set aside, its runs are run again
             twice = seen.intersection(ids) or (len(set(ids)) != len(ids))
             foreign = set(ids) - plan
             if twice or foreign:
@@ -176,6 +180,34 @@ class OutputDir:
                                    "changed by hand")
             seen.update(ids)
         return seen
+
+    def read_column(self, path: Path, name: str) -> list | None:
+        """The column ``name`` of the results file ``path``; None if the file cannot be read as this
+        sweep's table (truncated, corrupt, without the column): it is then moved to ``OUT/corrupt/`` with its
+        trajectories (``snake_mj.command.set_aside``), named in one line, and its runs are run again."""
+        try:
+            return pq.read_table(path, columns=[name]).column(name).to_pylist()
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            self._set_aside(path, f"{type(exc).__name__}: {exc}")
+            return None
+
+    def _set_aside(self, path: Path, why: str) -> None:
+        from snake_mj import command
+
+        folder = self.path / "corrupt"
+        moved = command.set_aside(path, folder, why, prog="", quiet=True)
+        traj = self.trajectories / path.name
+        if traj.exists():
+            command.set_aside(traj, folder / "trajectories", "its results file is corrupt", quiet=True)
+        text = f"{path} is corrupt ({' '.join(why.split())[:200]}); moved to {moved}, its runs are run again"
+        if self.warn is not None:
+            self.warn(text)
+        else:
+            import warnings
+
+            warnings.warn(text, UserWarning, stacklevel=3)
 
     def write(self, chunk_id: str, rows: list[dict], trajectories: list[dict]) -> None:
         """Write one finished chunk (trajectories first, see the module docstring)."""

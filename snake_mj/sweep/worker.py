@@ -86,7 +86,8 @@ def run_chunk(base: dict, axes: tuple, tasks: list, options: dict, code: str) ->
         start = time.perf_counter()
         try:
             traj, scenario, summary = _simulate(merge(base, axes, values), options)
-        except Exception as exc:  # noqa: BLE001 - a run that raises is a row, not the end of the sweep
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a run that raises (or whose part exits) is a
+            # row, not the end of the sweep nor of its worker
             row.update(status="error", message=f"{type(exc).__name__}: {exc}",
                        wall_time=time.perf_counter() - start)
             rows.append(row)
