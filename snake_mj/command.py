@@ -610,7 +610,8 @@ class Command:
     """One command's entry: ``Command(prog).main(body, argv)`` runs ``body(argv, signals)`` under the
     contract of the module docstring and returns its exit status.
 
-    ``body`` returns an exit status, or raises: ``ParameterError`` (exit 2, one line), ``Interrupted``
+    ``body`` returns an exit status, or raises: ``ParameterError`` (exit 2, one line; raised as
+    ``SystemExit(2)`` after the cleanup, as argparse does for its own usage errors), ``Interrupted``
     (128 + the signal; the line says ``kept``, the text the body attached to the exception as
     ``exc.kept``, default "what finished is kept"), ``Failure`` or ``OSError`` (exit 1, one line), or
     any other exception (exit 1, one line with its type; ``SNAKE_MJ_TRACEBACK=1`` re-raises it).
@@ -627,13 +628,13 @@ class Command:
         _Streams.failed = None
         before = children()
         signals = Signals(self.prog, self.finishing, always=True, early=early)
-        code = EXIT_FAILED
+        code, usage = EXIT_FAILED, None
         try:
             signals.install()
             code = body(argv, signals)
         except ParameterError as exc:
             self.error(one_line(str(exc)))
-            code = EXIT_USAGE
+            code = usage = EXIT_USAGE
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", None) or signals.received or signal.SIGINT
             kept = getattr(exc, "kept", None) or "what finished is kept"
@@ -653,6 +654,8 @@ class Command:
         finally:
             signals.restore()
             end_children(keep=before)
+        if usage is not None:
+            raise SystemExit(usage)        # as argparse does for its own usage errors
         if _Streams.failed is not None and code == EXIT_OK:
             self.error(f"writing to {_Streams.failed}")
             code = EXIT_FAILED

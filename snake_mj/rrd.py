@@ -367,9 +367,14 @@ def _live_writer(target: Path) -> int | None:
         os.close(fd)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m snake_mj.rrd recover TARGET [--partial FILE]`` | ``verify FILE...``."""
-    p = argparse.ArgumentParser(prog="python -m snake_mj.rrd", description="Check and recover recordings.")
+PROG = "python -m snake_mj.rrd"
+
+
+def _body(argv, signals) -> int:
+    from snake_mj import command
+    from snake_mj.params import ParameterError
+
+    p = command.ArgumentParser(prog=PROG, description="Check and recover recordings.")
     sub = p.add_subparsers(dest="command", required=True)
     rec = sub.add_parser("recover", help="complete the partial file a killed run left and move it to TARGET")
     rec.add_argument("target", help="the recording the run was writing (its --save path)")
@@ -378,21 +383,39 @@ def main(argv: list[str] | None = None) -> int:
     ver.add_argument("files", nargs="+")
     args = p.parse_args(argv)
     if args.command == "recover":
+        command.check_output(args.target, "TARGET")
+        if args.partial is not None:
+            if not Path(args.partial).is_file():
+                raise ParameterError("--partial", args.partial, "an existing partial file of TARGET")
+            command.check_distinct({"TARGET": args.target}, {"--partial": args.partial})
         try:
             out = recover(args.target, partial=args.partial)
         except (FileNotFoundError, RuntimeError) as exc:
-            print(f"{p.prog}: {exc}", file=sys.stderr)
-            return 1
+            raise command.Failure(str(exc)) from None
         try:
             t = read_signals(out)["t"]
-            print(f"recovered {out}: {t.size} samples up to t = {t[-1]:.3f} s")
+            command.say(f"recovered {out}: {t.size} samples up to t = {t[-1]:.3f} s")
         except KeyError:
-            print(f"recovered {out}: no samples (the run was killed before the first block reached the file)")
+            command.say(f"recovered {out}: no samples (the run was killed before the first block reached the "
+                        "file)")
         return 0
+    for f in args.files:
+        if not Path(f).is_file():
+            raise ParameterError("FILE", f, "an existing recording (.rrd) file")
     bad = [f for f in args.files if not verify(f)]
     for f in args.files:
-        print(f"{f}: {'ok' if f not in bad else 'FAILED'}")
+        command.say(f"{f}: {'ok' if f not in bad else 'FAILED'}")
     return 1 if bad else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m snake_mj.rrd recover TARGET [--partial FILE]`` | ``verify FILE...`` under the commands'
+    contract (``snake_mj.command``): 0 done (every file verifies), 1 a file fails or cannot be recovered
+    (one line), 2 invalid input (a missing file, a TARGET that cannot be written), 130/143/129 on a
+    signal (``rerun`` is a child process: it is ended too)."""
+    from snake_mj import command
+
+    return command.Command(PROG, "the recovery").main(_body, argv)
 
 
 if __name__ == "__main__":

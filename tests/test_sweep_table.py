@@ -19,6 +19,7 @@ import pytest
 
 from snake_mj import native
 from snake_mj.metrics import METRIC_KEYS
+from snake_mj.params import ParameterError
 from snake_mj.run import summarize
 from snake_mj.scenario import Scenario
 from snake_mj.sweep import load_spec, read_runs
@@ -136,11 +137,16 @@ def test_a_row_holds_the_numbers_of_the_cli_summary(tmp_path):
 
 
 def test_a_run_that_faults_or_raises_is_a_row():
-    # MuJoCo's actuators model only viscous friction: with Coulomb friction the run is refused when built
-    spec = load_spec_text("[base]\nduration = 0.5\nfriction = 'actuators'\n[grid]\nmu_t = [0.0, 0.1]\n")
-    rows, _ = run_chunk(spec.base, spec.axes, _tasks(spec), _options(spec), spec.code)
-    assert [r["status"] for r in rows] == ["completed", "error"]
-    assert rows[1]["message"].startswith("ParameterError: ") and rows[1].get("mean_speed") is None
+    # MuJoCo's actuators model only viscous friction: with Coulomb friction the scenario refuses the run
+    # when the spec is planned (issue 19, point 3), before anything runs
+    with pytest.raises(ParameterError, match="actuators.*run 1: mu_t=0.1"):
+        load_spec_text("[base]\nduration = 0.5\nfriction = 'actuators'\n[grid]\nmu_t = [0.0, 0.1]\n")
+    if native.available():   # the C configuration refuses zeta_f = 1e308 only when the run is built
+        spec = load_spec_text("[base]\nduration = 0.5\nheading = 'cascaded'\n[grid]\n"
+                              "'heading.zeta_f' = [1.0, 1e308]\n")
+        rows, _ = run_chunk(spec.base, spec.axes, _tasks(spec), _options(spec), spec.code)
+        assert [r["status"] for r in rows] == ["completed", "error"]
+        assert rows[1]["message"].startswith("ValueError: ") and rows[1].get("mean_speed") is None
     spec = load_spec_text("[base]\nduration = 0.5\nheading_law = 'paper'\n")
     (row,), _ = run_chunk(spec.base, spec.axes, _tasks(spec), _options(spec), spec.code)
     assert row["status"] == "controller_fault" and json.loads(row["details"])["t"] == 0.0

@@ -3,7 +3,10 @@
     python -m snake_mj.reproduce --out docs/reproduction --doc docs/reproduction.md   # the committed outputs
     python -m snake_mj.reproduce --out /tmp/repro --quick                            # short runs, for tests
 
-Exit status: 0 done; 2 invalid input or matplotlib missing.
+Exit status (``snake_mj.command``, docs/reliability.md): 0 done; 1 a failure (one line); 2 invalid input
+(``--out``, ``--doc``, matplotlib missing: nothing written); 130, 143, 129 stopped by SIGINT, SIGTERM,
+SIGHUP (the run in flight ends with its recording finished; results.json, the figures and the document
+are written only by a whole reproduction, so the same command runs it again).
 """
 
 from __future__ import annotations
@@ -14,67 +17,81 @@ import os
 import time
 from pathlib import Path
 
-from snake_mj.params import ParameterError
+from snake_mj import command
 from snake_mj.reproduce.claims import compute_results
 from snake_mj.reproduce.figures import FIGURES, plot_all, require_matplotlib
 from snake_mj.reproduce.render import render
+from snake_mj.reproduce.runs import FULL as SCENARIO_NAMES
 from snake_mj.reproduce.runs import run_all
 
 __all__ = ["main", "write_doc", "write_results"]
 
+PROG = "python -m snake_mj.reproduce"
+
 
 def write_results(res: dict, path: Path) -> None:
-    path.write_text(json.dumps(res, indent=1, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+    command.write_atomic(path, json.dumps(res, indent=1, sort_keys=True, allow_nan=False) + "\n")
 
 
 def write_doc(res: dict, doc: Path, out: Path) -> None:
     rel = os.path.relpath(out.resolve(), doc.resolve().parent).replace(os.sep, "/")
-    doc.write_text(render(res, rel), encoding="utf-8")
+    command.write_atomic(doc, render(res, rel))
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m snake_mj.reproduce",
-                                description="Reproduce the paper claim by claim: runs, figures, numbers, "
-                                            "verdicts, the claims document.",
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+def _parser() -> command.ArgumentParser:
+    p = command.ArgumentParser(prog=PROG,
+                               description="Reproduce the paper claim by claim: runs, figures, numbers, "
+                                           "verdicts, the claims document.",
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, metavar="DIR",
                    help="directory for the PNGs, the .rrd recordings and results.json")
-    p.add_argument("--doc", metavar="FILE", help="also write the claims document (Markdown) here")
+    p.add_argument("--doc", metavar="FILE", help="also write the claims document (Markdown) here (not a file "
+                                                 "the reproduction writes in DIR)")
     p.add_argument("--quick", action="store_true", help="short runs (for tests; not the reproduction)")
     p.add_argument("--no-rrd", action="store_true", help="do not write the .rrd recordings")
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
+def _written_by_the_reproduction(rel: Path) -> bool:
+    return len(rel.parts) == 1 and (rel.name == "results.json" or rel.name in FIGURES or rel.suffix == ".rrd")
+
+
+def _body(argv, signals) -> int:
+    args = _parser().parse_args(argv)
     out = Path(args.out)
-    try:
-        require_matplotlib()
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ParameterError("--out", str(out), f"a writable directory ({exc.strerror})") from None
-        if not os.access(out, os.W_OK):
-            raise ParameterError("--out", str(out), "a writable directory")
-        if args.doc and not os.access(Path(args.doc).resolve().parent, os.W_OK):
-            raise ParameterError("--doc", args.doc, "a file in an existing, writable directory")
-    except ParameterError as exc:
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    require_matplotlib()
+    if args.doc:
+        command.check_output(args.doc, "--doc")
+        command.check_distinct({"--doc": Path(args.doc)}, within={"--out": (out, _written_by_the_reproduction)})
+    command.check_output_dir(out, "--out")
     started = time.perf_counter()
-    runs = run_all(None if args.no_rrd else out, quick=args.quick)
+    try:
+        runs = run_all(None if args.no_rrd else out, quick=args.quick)
+    except KeyboardInterrupt as exc:
+        done = getattr(exc, "runs", {})
+        exc.kept = (f"{len(done)} of {len(SCENARIO_NAMES)} runs were simulated" + ("" if args.no_rrd else
+                    ", their recordings finished") + "; results.json, the figures and the document are written "
+                    "only by a whole reproduction (earlier ones are left as they were): the same command runs "
+                    "it again")
+        raise
     sim_wall = time.perf_counter() - started
     res = compute_results(runs, quick=args.quick)
-    write_results(res, out / "results.json")
+    with signals.deferred():
+        write_results(res, out / "results.json")
     plot_all(runs, res, out)
     if args.doc:
-        write_doc(res, Path(args.doc), out)
+        with signals.deferred():
+            write_doc(res, Path(args.doc), out)
     total = time.perf_counter() - started
     for name, (sc, traj) in runs.items():
-        print(f"{name:<18} {traj.status:<17} {traj.t[-1]:7.2f} s simulated in {traj.wall_time:6.1f} s")
-    print(f"simulation {sim_wall:.1f} s, total {total:.1f} s wall; wrote {out}/results.json, "
-          f"{len(FIGURES)} figures" + ("" if args.no_rrd else f", {len(runs)} recordings")
-          + (f" and {args.doc}" if args.doc else ""))
+        command.say(f"{name:<18} {traj.status:<17} {traj.t[-1]:7.2f} s simulated in {traj.wall_time:6.1f} s")
+    command.say(f"simulation {sim_wall:.1f} s, total {total:.1f} s wall; wrote {out}/results.json, "
+                f"{len(FIGURES)} figures" + ("" if args.no_rrd else f", {len(runs)} recordings")
+                + (f" and {args.doc}" if args.doc else ""))
     for claim, verdict in res["verdicts"].items():
-        print(f"  {claim:<18} {verdict}")
+        command.say(f"  {claim:<18} {verdict}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return command.Command(PROG, "the reproduction's outputs").main(_body, argv)

@@ -121,7 +121,9 @@ def _controller(name: str, sc: Scenario):
 
 
 def run_all(out: Path | None, quick: bool = False, show_progress: bool | None = None) -> dict:
-    """Simulate every run; write ``out/<run>.rrd`` if ``out`` is given. Returns {name: (scenario, traj)}."""
+    """Simulate every run; write ``out/<run>.rrd`` if ``out`` is given. Returns {name: (scenario, traj)}.
+    A run that ends interrupted (KeyboardInterrupt, a signal) ends the reproduction there: its recording
+    is finished, and KeyboardInterrupt is raised with the runs so far as ``runs``."""
     from snake_mj.recording import Recorder, scenario_blueprint
     from snake_mj.sim import simulate
 
@@ -150,4 +152,8 @@ def run_all(out: Path | None, quick: bool = False, show_progress: bool | None = 
             if recorder is not None:
                 recorder.close()
         runs[name] = (sc, traj)
+        if traj.status == "interrupted":   # Ctrl-C or a signal (snake_mj.command): the rest is not run
+            stop = KeyboardInterrupt(f"{name}: {traj.message}")
+            stop.runs = runs
+            raise stop
     return runs
