@@ -48,10 +48,10 @@ def _checked(args):
         limits.check_workers(args.workers)
     require_matplotlib()
     out = Path(args.out)
-    if args.doc:
-        command.check_output(args.doc, "--doc")
+    if args.doc:   # distinct first: checking --doc creates its directory
         command.check_distinct({"--doc": Path(args.doc)},
                                within={"--out": (out, _written_by_the_benchmark)})
+        command.check_output(args.doc, "--doc")
     command.check_output_dir(out, "--out")
     for name in ("benchmark.json", "runs"):
         if (out / name).exists() and (out / name).is_dir() == (name == "benchmark.json"):

@@ -60,9 +60,9 @@ def _body(argv, signals) -> int:
     args = _parser().parse_args(argv)
     out = Path(args.out)
     require_matplotlib()
-    if args.doc:
-        command.check_output(args.doc, "--doc")
+    if args.doc:   # distinct first: checking --doc creates its directory
         command.check_distinct({"--doc": Path(args.doc)}, within={"--out": (out, _written_by_the_reproduction)})
+        command.check_output(args.doc, "--doc")
     command.check_output_dir(out, "--out")
     started = time.perf_counter()
     try:
