@@ -346,3 +346,107 @@ def test_a_corrupt_results_file_is_set_aside_and_its_runs_redone(tmp_path):
         assert store.done() == {spec.runs[0].run_id}        # the truncated file's run is to be run again
     assert not part.exists() and len(told) == 1 and str(part) in told[0] and "corrupt" in told[0]
     assert [p.name.split(".corrupt-")[0] for p in (out / "corrupt").iterdir()] == ["part-b.parquet"]
+
+
+# -- signals and SIGKILL of whole commands (process-heavy: slow) --------------------------------------------
+def _tree(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        for child in command.children(todo.pop()):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+@contextlib.contextmanager
+def _started(cmd, cwd):
+    """A command in its own process group, killed with its group and reaped however the test ends."""
+    proc = subprocess.Popen(cmd, cwd=cwd, env=_env(cwd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        yield proc
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(Exception):
+            proc.communicate(timeout=60)
+
+
+def _wait_for(predicate, proc, timeout=240.0, what="output"):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert proc.poll() is None, f"ended before {what}: {proc.returncode}"
+        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
+        time.sleep(0.05)
+
+
+def _workers(proc, n, timeout=240.0) -> set[int]:
+    _wait_for(lambda: len(_tree(proc.pid)) >= n, proc, timeout, f"{n} child processes")
+    return _tree(proc.pid)
+
+
+@pytest.mark.slow
+@needs_library
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
+def test_the_benchmark_stopped_or_killed_leaves_no_process(tmp_path, sig):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "out"
+    with _started([sys.executable, "-m", "snake_mj.benchmark", "--out", str(out), "--quick", "--workers", "2"],
+                  tmp_path) as proc:
+        kids = _workers(proc, 3)                          # two workers and the resource tracker
+        _wait_for(lambda: any((out / "runs").glob("*.rrd")), proc, what="a recording")
+        os.kill(proc.pid, sig)
+        stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
+    assert _wait_gone(kids) == [], "children left alive"
+    if sig != signal.SIGKILL:
+        assert "Traceback" not in stderr and f"interrupted by {sig.name}" in stderr
+        assert not (out / "benchmark.json").exists()
+        finished = sorted((out / "runs").glob("*.rrd"))
+        assert finished and all(rrd.verify(f) for f in finished)
+        assert not list((out / "runs").glob("*.partial-*"))
+
+
+SMALL_SWEEP = "[sweep]\nchunk_size = 1\n[base]\nduration = 4.0\npath = 'straight'\n[grid]\nalpha = [0.3, 0.4, 0.5, 0.6, 0.7, 0.8]\n"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine,sig", [("local", signal.SIGTERM), ("local", signal.SIGKILL),
+                                        ("dask", signal.SIGTERM), ("dask", signal.SIGINT)])
+def test_the_sweep_stopped_or_killed_leaves_no_process_and_resumes(tmp_path, engine, sig):
+    if engine == "dask":
+        pytest.importorskip("distributed")
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SMALL_SWEEP)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "snake_mj.sweep", str(spec), "--out", str(out), "--engine", engine,
+           "--workers", "2", "--quiet"]
+    with _started(cmd, tmp_path) as proc:
+        kids = _workers(proc, 3)
+        _wait_for(lambda: any((out / "runs").glob("part-*.parquet")), proc, what="a finished chunk")
+        os.kill(proc.pid, sig)
+        stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
+    assert _wait_gone(kids) == [], "children left alive"
+    if sig != signal.SIGKILL:
+        assert "the same command resumes" in stderr and "Traceback" not in stderr
+    again = _cli("snake_mj.sweep", cmd[3:], tmp_path)
+    assert again.returncode == 0, again.stderr
+    from snake_mj.sweep import read_runs
+
+    assert read_runs(out).num_rows == 6
+
+
+@pytest.mark.slow
+def test_the_reproduction_stopped_finishes_its_recording(tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "out"
+    with _started([sys.executable, "-m", "snake_mj.reproduce", "--out", str(out), "--quick"], tmp_path) as proc:
+        _wait_for(lambda: any(out.glob("*.partial-*.rrd")), proc, what="a recording")
+        os.kill(proc.pid, signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    assert "interrupted by SIGTERM" in stderr and "Traceback" not in stderr
+    assert not (out / "results.json").exists()
+    recordings = sorted(out.glob("*.rrd"))
+    assert recordings and all(rrd.verify(f) for f in recordings) and not list(out.glob("*.partial-*"))

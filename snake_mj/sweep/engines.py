@@ -161,6 +161,21 @@ class DaskEngine:
 
             self.client.register_plugin(IgnoreSigint(), name="snake-mj-ignore-sigint")
             self.where = f"an embedded Dask LocalCluster of {n} worker processes"
+        self._quiet_when_closed()
+
+    def _quiet_when_closed(self) -> None:
+        """A result awaited when Ctrl-C or SIGTERM stopped the driver fails with ``AllExit`` once the
+        client closes; asyncio would print it as a "Task exception was never retrieved" traceback."""
+        loop = getattr(getattr(self.client, "loop", None), "asyncio_loop", None)
+        all_exit = getattr(self._distributed.client, "AllExit", None)
+        if loop is None or all_exit is None:
+            return
+
+        def handler(loop, context):
+            if not isinstance(context.get("exception"), all_exit):
+                loop.default_exception_handler(context)
+
+        loop.set_exception_handler(handler)
 
     def describe(self) -> str:
         return self.where
