@@ -385,19 +385,26 @@ def _workers(proc, n, timeout=240.0) -> set[int]:
     return _tree(proc.pid)
 
 
+def _signal_midway(cmd, cwd, ready, sig, children=3):
+    """Start ``cmd``, wait for its ``children`` (two workers and the resource tracker) and for ``ready()``,
+    send ``sig``; its exit status, stderr and the child processes it had."""
+    with _started(cmd, cwd) as proc:
+        kids = _workers(proc, children)
+        _wait_for(ready, proc, what="its first output")
+        os.kill(proc.pid, sig)
+        _, stderr = proc.communicate(timeout=120)
+    return proc.returncode, stderr, kids
+
+
 @pytest.mark.slow
 @needs_library
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_the_benchmark_stopped_or_killed_leaves_no_process(tmp_path, sig):
     pytest.importorskip("matplotlib")
     out = tmp_path / "out"
-    with _started([sys.executable, "-m", "snake_mj.benchmark", "--out", str(out), "--quick", "--workers", "2"],
-                  tmp_path) as proc:
-        kids = _workers(proc, 3)                          # two workers and the resource tracker
-        _wait_for(lambda: any((out / "runs").glob("*.rrd")), proc, what="a recording")
-        os.kill(proc.pid, sig)
-        stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
+    code, stderr, kids = _signal_midway([sys.executable, "-m", "snake_mj.benchmark", "--out", str(out), "--quick",
+                                         "--workers", "2"], tmp_path, lambda: any((out / "runs").glob("*.rrd")), sig)
+    assert code == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
     assert _wait_gone(kids) == [], "children left alive"
     if sig != signal.SIGKILL:
         assert "Traceback" not in stderr and f"interrupted by {sig.name}" in stderr
@@ -421,12 +428,8 @@ def test_the_sweep_stopped_or_killed_leaves_no_process_and_resumes(tmp_path, eng
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "snake_mj.sweep", str(spec), "--out", str(out), "--engine", engine,
            "--workers", "2", "--quiet"]
-    with _started(cmd, tmp_path) as proc:
-        kids = _workers(proc, 3)
-        _wait_for(lambda: any((out / "runs").glob("part-*.parquet")), proc, what="a finished chunk")
-        os.kill(proc.pid, sig)
-        stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
+    code, stderr, kids = _signal_midway(cmd, tmp_path, lambda: any((out / "runs").glob("part-*.parquet")), sig)
+    assert code == (-sig if sig == signal.SIGKILL else 128 + sig), stderr
     assert _wait_gone(kids) == [], "children left alive"
     if sig != signal.SIGKILL:
         assert "the same command resumes" in stderr and "Traceback" not in stderr
