@@ -252,9 +252,21 @@ class LocalEngine:
 
     def submit(self, key: str, fn, *args):
         pool = self._current()
-        future = pool.submit(fn, *args)
+        try:
+            future = pool.submit(fn, *args)
+        except concurrent.futures.process.BrokenProcessPool:
+            # a worker died and no failed result has told ``result`` yet (a task that completed just
+            # before is handed out first, and the next one is submitted to the broken pool): a new pool
+            self._drop(pool)
+            pool = self._current()
+            future = pool.submit(fn, *args)
         self._pool_of[future] = pool
         return future
+
+    def _drop(self, pool) -> None:
+        if pool is self._pool:
+            self._pool = None
+            pool.shutdown(wait=False, cancel_futures=True)
 
     def completed(self):
         return _Completed()
@@ -264,9 +276,7 @@ class LocalEngine:
         try:
             return future.result()
         except concurrent.futures.process.BrokenProcessPool as exc:
-            if pool is self._pool:  # the first failure of this pool: start a new one at the next submit
-                self._pool = None
-                pool.shutdown(wait=False, cancel_futures=True)
+            self._drop(pool)   # the first failure of this pool: start a new one at the next submit
             raise WorkerLost(f"a worker process died ({exc})", exhausted=False) from None
 
     def cancel(self, futures) -> None:
