@@ -18,12 +18,13 @@ loading MuJoCo.
 
 import importlib
 
-__all__ = ["ControllerFault", "Dynamics", "Observation", "ParameterError", "Plant", "SnakeIndex",
+__all__ = ["ControllerFault", "Dynamics", "Observation", "Obstacles", "ParameterError", "Plant", "SnakeIndex",
            "SnakeParams", "SnakeState", "Simulation", "Trajectory", "build_model", "build_spec",
            "simulate"]
 __version__ = "0.1.0"
 
-_WHERE = {"ControllerFault": "faults", "Dynamics": "plant", "Observation": "sim", "ParameterError": "params",
+_WHERE = {"ControllerFault": "faults", "Dynamics": "plant", "Observation": "sim", "Obstacles": "obstacles",
+          "ParameterError": "params",
           "Plant": "plant", "SnakeIndex": "model", "SnakeParams": "params", "SnakeState": "state",
           "Simulation": "sim", "Trajectory": "trajectory", "build_model": "model", "build_spec": "model",
           "simulate": "sim"}

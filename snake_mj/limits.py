@@ -18,6 +18,11 @@ Each limit is a module constant, checked where the value enters (``SnakeParams``
   CLI's ``--record-rate``) for longer runs; a program may raise the constant itself
   (``snake_mj.limits.SAMPLE_BYTES_MAX = ...``), the available memory still bounds it.
 
+* ``OBSTACLES_MAX`` = 20000 obstacles in one layout (``snake_mj.obstacles``): each is a geom of the
+  world body; MuJoCo's broadphase keeps the cost of the ones far from the snake low, but compiling and
+  drawing the model still grow with their number. Counted (a lattice's bound, a random field's count)
+  before any peg is placed.
+
 ``docs/reliability.md`` lists these limits with what happens at each.
 """
 
@@ -25,11 +30,12 @@ from __future__ import annotations
 
 from snake_mj.params import ParameterError
 
-__all__ = ["AVAILABLE_FRACTION", "CONTROL_PERIOD_MAX", "N_LINKS_MAX", "SAMPLE_BYTES_MAX", "STEPS_MAX",
+__all__ = ["AVAILABLE_FRACTION", "CONTROL_PERIOD_MAX", "N_LINKS_MAX", "OBSTACLES_MAX", "SAMPLE_BYTES_MAX", "STEPS_MAX",
            "TIMESTEP_MAX", "TIMESTEP_MIN", "available_memory", "check_control_period", "check_sample_memory",
            "check_steps", "check_timestep", "kept_rows", "row_bytes", "sample_memory_limit"]
 
 N_LINKS_MAX = 200
+OBSTACLES_MAX = 20000
 TIMESTEP_MIN = 1e-6      # [s]
 TIMESTEP_MAX = 1.0       # [s]
 CONTROL_PERIOD_MAX = 10.0  # [s]

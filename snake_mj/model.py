@@ -14,7 +14,7 @@ Mapping between the paper's robot (Sec. 2) and MuJoCo (see ``shared/CONVENTIONS.
   positive. Unlimited, unless ``SnakeParams.torque_limit`` > 0: then its force range is
   [-torque_limit, torque_limit] and MuJoCo applies the demanded torque clamped to it
   (``applied_torques``).
-* Contacts are off: the model is planar by construction and the ground acts only through the friction
+* Contacts are off (without obstacles): the model is planar by construction and the ground acts only through the friction
   model (``snake_mj.friction``). Gravity is off on flat ground; on an incline (``SnakeParams.incline``)
   it is tilted (``SnakeParams.gravity_vector``), so that each link feels m g sin(incline) downhill in the
   plane (the z component moves no degree of freedom), and Coulomb friction uses the normal force
@@ -25,6 +25,14 @@ Mapping between the paper's robot (Sec. 2) and MuJoCo (see ``shared/CONVENTIONS.
   (``drag_t_i`` along the link, kv = c_t; ``drag_n_i`` normal to it, kv = c_n; ctrl fixed at 0) make MuJoCo
   produce exactly f_t = -c_t v_t, f_n = -c_n v_n (eq. 13) at every integrator stage. This is the fast path;
   the reference path writes the same forces into ``xfrc_applied`` (``snake_mj.friction``).
+* Obstacles (``obstacles=``, ``snake_mj.obstacles``): static capsules ``obstacle_<id>`` of the world body
+  (pegs vertical through the plane, walls in it), and contacts on, between links and obstacles only
+  (link geoms contype 1 and conaffinity 0, or 1 with ``self_collision``; obstacles contype 0,
+  conaffinity 1), with the layout's ``Contact`` parameters on both geoms. MuJoCo's sleeping is enabled
+  (``Obstacles.sleep``) with the snake's tree set never to sleep: MuJoCo then skips the static geoms'
+  poses at every integrator stage (with 492 pegs a run took 1.0 s instead of 1.9 s, the trajectory bit
+  for bit the same, tested). Without obstacles (``None`` or ``Obstacles()``) the spec is exactly the one
+  built without the argument.
 * The custom numeric ``snake_friction`` (``FRICTION_NUMERIC``) carries the friction law (eqs. 10-16) for
   the native C callback (``snake_mj.native``), which reads its parameters from the model it is called
   with: ``[format, N, first_body, c_t, c_n, m g mu_t, m g mu_n, v_s]`` (``friction_numeric``). The link
@@ -50,7 +58,7 @@ from snake_mj import mjlog
 from snake_mj.params import ParameterError, SnakeParams, check_positive
 
 __all__ = ["CONTROL_USERDATA", "FRICTION_NUMERIC", "FRICTION_NUMERIC_FORMAT", "FRICTION_USERDATA", "INTEGRATORS",
-           "SnakeIndex", "USERDATA", "build_spec", "build_model", "friction_numeric", "link_name", "joint_name",
+           "SnakeIndex", "USERDATA", "add_obstacles", "build_spec", "build_model", "obstacle_name", "friction_numeric", "link_name", "joint_name",
            "motor_name"]
 
 mjlog.no_log_file()  # the loop reports MuJoCo's warnings; no MUJOCO_LOG.TXT in the user's directory
@@ -111,7 +119,7 @@ def _integrator(name: str) -> mujoco.mjtIntegrator:
 
 
 def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, integrator: str = "rk4",
-               friction_actuators: bool = False) -> mujoco.MjSpec:
+               friction_actuators: bool = False, obstacles=None) -> mujoco.MjSpec:
     """The MjSpec of the snake described by ``params``.
 
     Args:
@@ -120,6 +128,7 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
         integrator: one of ``INTEGRATORS``.
         friction_actuators: add the velocity actuators that model viscous friction (eq. 13) inside MuJoCo
             (and leave out the ``snake_friction`` numeric of the C callback, which would double it).
+        obstacles: an ``snake_mj.obstacles.Obstacles`` layout, or None (none).
     """
     if not isinstance(params, SnakeParams):
         raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
@@ -152,6 +161,8 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
                       rgba=[0.2, 0.6, 0.3, 1.0] if i < n else [0.8, 0.4, 0.1, 1.0])
         body.add_site(name=f"cm_{i}", pos=[-l, 0.0, 0.0])
         parent = body
+    if obstacles:
+        add_obstacles(spec, obstacles, n)
 
     for i in range(1, n):
         motor = spec.add_actuator(name=motor_name(i), target=joint_name(i),
@@ -173,6 +184,44 @@ def build_spec(params: SnakeParams = SnakeParams(), *, timestep: float = 1e-3, i
         # where the simulation loop arms the native controller inside mj_step (snake_mj/_csnake.h)
         spec.nuserdata = USERDATA
     return spec
+
+
+def obstacle_name(k: int) -> str:
+    """Geom of obstacle k (1-based, the order of ``snake_mj.obstacles``)."""
+    return f"obstacle_{k}"
+
+
+def add_obstacles(spec: mujoco.MjSpec, obstacles, n_links: int) -> None:
+    """Turn contacts on and add the static capsules of ``obstacles`` to the world body of ``spec``
+    (see the module docstring)."""
+    from snake_mj.obstacles import Obstacles
+
+    if not isinstance(obstacles, Obstacles):
+        raise TypeError(f"obstacles must be snake_mj.obstacles.Obstacles, got {type(obstacles).__name__}")
+    c = obstacles.contact
+    spec.option.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    if obstacles.sleep:
+        # the static obstacles' poses are then computed once, not at every stage; the snake never sleeps
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        spec.body(link_name(n_links)).sleep = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
+    condim = c.effective_condim
+    friction = [c.mu, 0.0, 0.0]
+
+    def contact(geom, contype, conaffinity):
+        geom.contype, geom.conaffinity, geom.condim = contype, conaffinity, condim
+        geom.friction = friction
+        geom.solref, geom.solimp = list(c.solref), list(c.solimp)
+
+    for i in range(1, n_links + 1):
+        contact(spec.geom(f"capsule_{i}"), 1, 1 if obstacles.self_collision else 0)
+    h = obstacles.peg_height
+    for k, (x0, y0, x1, y1, r) in enumerate(obstacles.capsules.tolist(), start=1):
+        peg = k <= obstacles.n_pegs
+        fromto = [x0, y0, -h, x1, y1, h] if peg else [x0, y0, 0.0, x1, y1, 0.0]
+        geom = spec.worldbody.add_geom(name=obstacle_name(k), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                       fromto=fromto, size=[r, 0.0, 0.0], rgba=[0.45, 0.45, 0.5, 1.0])
+        contact(geom, 0, 1)
+        geom.margin = c.margin
 
 
 def build_model(params: SnakeParams = SnakeParams(), **kwargs) -> mujoco.MjModel:

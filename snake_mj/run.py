@@ -131,6 +131,7 @@ def _parser() -> argparse.ArgumentParser:
             laws = ", ".join(n for n, _ in owners)
             parts.add_argument(f"--{kind}.{param_name}", dest=f"part:{kind}.{param_name}", metavar="V",
                                type=_value, help=f"[{spec.info.unit}] {spec.info.doc} ({laws})")
+    _obstacle_flags(p)
     p.add_argument("--duration", type=float, help="simulated time [s] (default 200)")
     p.add_argument("--n-links", type=int, help="number of links N (default 4)")
     p.add_argument("--timestep", type=float, help="physics timestep [s] (default 0.001)")
@@ -168,6 +169,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--summary-json", metavar="PATH", help="write the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary on stdout")
     return p
+
+
+#: the --obstacles.KEY flags: key of the scenario's [obstacles] table -> help (values in TOML syntax)
+_OBSTACLE_FLAGS = {
+    "pegs": "pegs [[x, y, r], ...] [m] (snake_mj.obstacles)",
+    "walls": "walls [[x0, y0, x1, y1, thickness], ...] [m]",
+    "channels": "channels [[x0, y0, x1, y1, width, thickness], ...] [m]",
+    "lattices": 'lattice fields, e.g. {kind = "hex", spacing = 0.25, radius = 0.02, area = [-2, -2, 2, 2]}',
+    "random": "random fields, e.g. {density = 10, radius = 0.02, seed = 1, min_gap = 0.05, area = [...]}",
+    "contact.mu": "friction coefficient links-obstacles (0: frictionless, the default)",
+    "contact.condim": "MuJoCo condim when mu > 0: 1 or 3 (default 3)",
+    "contact.solref": "MuJoCo solref [timeconst, dampratio] (default [0.005, 1])",
+    "contact.solimp": "MuJoCo solimp [dmin, dmax, width, midpoint, power]",
+    "contact.margin": "contact margin [m] (default 0)",
+    "self_collision": "links also collide with each other (true/false)",
+}
+
+
+def _obstacle_flags(p: argparse.ArgumentParser) -> None:
+    group = p.add_argument_group("obstacles (the scenario's [obstacles] table; values in TOML syntax)")
+    for key, text in _OBSTACLE_FLAGS.items():
+        group.add_argument(f"--obstacles.{key}", dest=f"part:obstacles.{key}", metavar="V", type=_value, help=text)
 
 
 def _parts_help() -> str:

@@ -28,7 +28,13 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   ``sum_beta_min``, ``regularize``. Each names a parameter of one stock part (``ALIASES``); given for
   another selected part it is ignored with a warning. Read as attributes they give the value of the
   part they belong to: the selected one's if it is that part, else that part's default;
-* ``plugins = ["module", ...]``: modules to import first (they register parts).
+* ``plugins = ["module", ...]``: modules to import first (they register parts);
+* ``obstacles``: the pegs, fields, walls and channels of ``snake_mj.obstacles`` (none by default), as a
+  table (TOML ``[obstacles] pegs = [[x, y, r], ...]``, ``walls = [[x0, y0, x1, y1, thickness], ...]``,
+  ``[[obstacles.lattices]] kind = "hex"  spacing = 0.25 ...``, ``[obstacles.contact] mu = 0.3``), an
+  ``Obstacles``, or dotted keys (``"obstacles.pegs"``, ``"obstacles.contact.mu"``; the CLI's
+  ``--obstacles.pegs`` ...) that change one entry of the table the earlier layers built. A layout that
+  overlaps the initial body is refused. ``to_dict`` has the key only when there are obstacles.
 
 Several sources (defaults, a config file, command-line flags) are merged first and validated once
 (``Scenario.from_layers``); an error names the source of the value it is about.
@@ -51,6 +57,7 @@ from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_p
 from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.controllers.paths import Path, Slope
 from snake_mj import limits
+from snake_mj.obstacles import Obstacles, check_start
 from snake_mj.params import ParameterError, SnakeParams, check_finite, check_positive
 from snake_mj.sim import FRICTION_MODES, check_period
 from snake_mj.state import SnakeState
@@ -137,6 +144,8 @@ class Scenario:
     integrator: str = "rk4"
     friction: str = "auto"           # "auto", "native", "stage", "held", "actuators" (snake_mj.sim)
     plugins: tuple = ()              # modules imported first (they register parts)
+    # the plant's surroundings (not in the paper): pegs, walls (snake_mj.obstacles); none by default
+    obstacles: Obstacles = field(default_factory=Obstacles)
 
     def __init__(self, **values):
         """Keywords: the fields, a part by name (``heading="paper"``) or dotted parameters
@@ -184,6 +193,8 @@ class Scenario:
         limits.check_steps(self.duration, self.timestep)
         self.params()  # validates the robot
         self.joint_gains()
+        if self.obstacles:
+            check_start(self.params(), self.initial_state(), self.obstacles)
 
     # -- construction --------------------------------------------------------------------------------
     def params(self) -> SnakeParams:
@@ -245,7 +256,8 @@ class Scenario:
 
         return simulate(self.params(), self.make_controller(), self.duration, self.initial_state(),
                         self.timestep, control_period=self.control_period,
-                        integrator=self.integrator, friction=self.friction, **kwargs)
+                        integrator=self.integrator, friction=self.friction,
+                        obstacles=self.obstacles if self.obstacles else None, **kwargs)
 
     # -- I/O -------------------------------------------------------------------------------------------
     def replace(self, **changes) -> Scenario:
@@ -262,6 +274,9 @@ class Scenario:
                 out[f.name] = {key: value.name, **value.values()}
             elif f.name == "plugins":
                 out[f.name] = list(value)
+            elif f.name == "obstacles":
+                if value:
+                    out[f.name] = value.to_dict()
             else:
                 out[f.name] = value
         return out
@@ -275,6 +290,9 @@ class Scenario:
                 out[key] = getattr(self, key).name
                 for name, v in getattr(self, key).values().items():
                     out[f"{key}.{name}"] = v
+            elif key == "obstacles":
+                for name, v in value.items():
+                    out[f"obstacles.{name}"] = v
             else:
                 out[key] = value
         return out
@@ -338,6 +356,8 @@ def _located(exc: ParameterError, origins: dict) -> ParameterError:
     def where(name):
         if name in origins:
             return origins[name]
+        if name.startswith("obstacles.") and "obstacles" in origins:  # a field inside the table
+            return origins["obstacles"]
         return "the default" if name in _TOP or name.partition(".")[0] in PART_FIELDS else None
 
     own = where(exc.name)
@@ -375,6 +395,8 @@ def _coerce(name: str, value):
         if not isinstance(value, str):
             raise ParameterError(name, value, "a string")
         return value
+    if kind == "Obstacles":
+        return Obstacles.from_dict(value)
     if kind == "tuple":  # plugins
         if isinstance(value, str) or not all(isinstance(v, str) for v in value):
             raise ParameterError(name, value, "a list of module names")
@@ -409,6 +431,8 @@ def _entries(layer: Layer):
                 selections.append((key, None, value, None, where))
             else:
                 selections.append((key, None, value, None, where))
+        elif key == "obstacles" or key.startswith("obstacles."):
+            rest.append((key, None, value, None, where))
         elif "." in key:
             kind, _, sub = key.partition(".")
             if kind not in PART_FIELDS:
@@ -427,6 +451,29 @@ def _entries(layer: Layer):
     return selections + rest
 
 
+def _merge_obstacles(table: dict | None, key: str, value, where: str) -> dict:
+    """The [obstacles] table after ``key`` = ``value`` ("obstacles": the whole table; "obstacles.a" or
+    "obstacles.a.b": one entry of it)."""
+    if key == "obstacles":
+        if isinstance(value, Obstacles):
+            return value.to_dict()
+        if not isinstance(value, dict):
+            raise ParameterError("obstacles", value, f"a table of obstacles ({where})")
+        return dict(value)
+    out = dict(table or {})
+    path = key.split(".")[1:]
+    if len(path) == 1:
+        out[path[0]] = value
+    elif len(path) == 2:
+        sub = out.get(path[0], {})
+        if not isinstance(sub, dict):
+            raise ParameterError(".".join(["obstacles"] + path[:1]), sub, f"a table ({where})")
+        out[path[0]] = {**sub, path[1]: value}
+    else:
+        raise ParameterError(key, value, f"obstacles.<key> or obstacles.<table>.<key> ({where})")
+    return out
+
+
 def _known() -> list[str]:
     return sorted(list(_TOP) + list(PART_FIELDS) + list(ALIASES) + [f"{k}.<parameter>" for k in PART_FIELDS])
 
@@ -443,6 +490,7 @@ def _resolve(layers: list[Layer]) -> dict:
                  for kind, part in ((k, _DEFAULTS[k]) for k in PART_FIELDS)}
     params: dict[str, list] = {kind: [] for kind in PART_FIELDS}
     top: dict[str, tuple[Any, str]] = {}
+    obstacles: dict | None = None   # the [obstacles] table, merged over the layers
     for i, layer in enumerate(layers):
         for kind, parameter, value, owner, where in _entries(layer):
             if kind in PART_FIELDS and parameter is None:
@@ -455,6 +503,9 @@ def _resolve(layers: list[Layer]) -> dict:
             elif kind in PART_FIELDS:
                 target = owner if owner is not None else selection[kind][0]
                 params[kind].append((target, parameter, value, i, where, owner is not None))
+            elif kind == "obstacles" or kind.startswith("obstacles."):
+                obstacles = _merge_obstacles(obstacles, kind, value, where)
+                top["obstacles"] = (obstacles, where)
             else:
                 top[kind] = (value, where)
     out: dict[str, Any] = {}

@@ -197,6 +197,24 @@ def _check_model(model: mujoco.MjModel, params: SnakeParams, timestep: float, in
                                  "a model built for these params")
 
 
+def _check_obstacles(model: mujoco.MjModel, obstacles) -> None:
+    """ParameterError unless a prebuilt ``model`` has exactly the obstacles ``obstacles`` (or none)."""
+    from snake_mj.model import obstacle_name
+
+    have = sum(1 for g in range(model.ngeom) if model.geom(g).name.startswith("obstacle_"))
+    want = len(obstacles) if obstacles is not None else 0
+    contacts = not (model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT))
+    if have != want or contacts != (want > 0):
+        raise ParameterError("model", f"{have} obstacle geoms, contacts {'on' if contacts else 'off'}",
+                             f"a model built with these {want} obstacles (snake_mj.build_model(obstacles=))")
+    if want:
+        caps = obstacles.capsules
+        for k in (1, want):
+            if model.geom(obstacle_name(k)).size[0] != caps[k - 1, 4]:
+                raise ParameterError("model", f"obstacle {k} of radius {model.geom(obstacle_name(k)).size[0]:g}",
+                                     "a model built with these obstacles")
+
+
 class Simulation:
     """The one simulation loop, kept alive between calls; see the module docstring.
 
@@ -217,12 +235,21 @@ class Simulation:
         model: optional prebuilt model; ParameterError unless it is the one ``build_model`` makes for
             ``params``, ``timestep``, ``integrator`` and ``friction``.
         initial: the state at t = 0 (default: straight, at rest, CM at the origin, heading 0).
+        obstacles: optional ``snake_mj.obstacles.Obstacles`` (pegs, walls) the links touch; a layout
+            that overlaps the initial body (or the one given to ``reset``) is a ParameterError before
+            any step. None or ``Obstacles()``: the model without contacts, exactly as without it.
     """
 
     def __init__(self, params: SnakeParams, controller, *, timestep: float = 1e-3,
                  control_period: float | None = None, integrator: str = "rk4", friction: str = "auto",
                  controller_backend: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-                 model: mujoco.MjModel | None = None, initial: SnakeState | None = None):
+                 model: mujoco.MjModel | None = None, initial: SnakeState | None = None, obstacles=None):
+        if obstacles is not None:
+            from snake_mj.obstacles import Obstacles
+
+            if not isinstance(obstacles, Obstacles):
+                raise TypeError(f"obstacles must be snake_mj.obstacles.Obstacles, got {type(obstacles).__name__}")
+        self.obstacles = obstacles if obstacles else None
         if not isinstance(params, SnakeParams):
             raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
         if not callable(controller):
@@ -241,9 +268,10 @@ class Simulation:
             raise ParameterError("friction", friction, "'native', 'stage' or 'held' when Coulomb friction is on")
         if model is None:
             model = build_model(params, timestep=self.timestep, integrator=integrator,
-                                friction_actuators=self.friction == "actuators")
+                                friction_actuators=self.friction == "actuators", obstacles=self.obstacles)
         else:
             _check_model(model, params, self.timestep, integrator, self.friction)
+            _check_obstacles(model, self.obstacles)
         self.recorder = recorder
         self.progress = progress
         self.plant = Plant(params, model)
@@ -291,6 +319,10 @@ class Simulation:
         controller's memory and the samples are reset; the model and the C form are kept."""
         state = state if state is not None else SnakeState.straight(self.params.n_links)
         params_match_state(self.params, state)
+        if self.obstacles is not None:
+            from snake_mj.obstacles import check_start
+
+            check_start(self.params, state, self.obstacles)
         m, d = self.plant.model, self.plant.data
         mujoco.mj_resetData(m, d)
         self.plant.set_state(state)
@@ -579,7 +611,8 @@ def _warned(d: mujoco.MjData) -> str:
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
              friction: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-             model: mujoco.MjModel | None = None, controller_backend: str = "auto") -> Trajectory:
+             model: mujoco.MjModel | None = None, controller_backend: str = "auto",
+             obstacles=None) -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds: ``Simulation(...)``, then
     ``advance(duration)`` and ``finish()``. The arguments are those of ``Simulation``; ``duration`` [s] is a
     whole number of control periods.
@@ -590,7 +623,7 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
     sim = Simulation(params, controller, timestep=timestep, control_period=control_period,
                      integrator=integrator, friction=friction, controller_backend=controller_backend,
                      recorder=recorder, sample_every=sample_every, progress=progress, model=model,
-                     initial=initial)
+                     initial=initial, obstacles=obstacles)
     duration = check_positive("duration", duration)
     check_period(duration, sim.control_period, "duration", "control period")
     sim.advance(duration)
