@@ -12,6 +12,7 @@
 * ``cascaded``: the heading law of Liljebäck, Haugstuen and Pettersen's cascaded controller, on the
   averaged model whose constants ``averaged`` computes from the robot and the gait.
 * ``gait``: the serpenoid reference (eq. 28) and the joint PD law (eq. 29).
+* ``joint``: joint laws (the kind "joint"): the paper's (29) with PFL (21), and a compliant servo.
 * ``pfl``: partial feedback linearization (eqs. 17-23) from the plant's mass matrix and bias forces.
 * ``path_following``: all of the above composed into one controller.
 
@@ -28,6 +29,7 @@ from .heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSing
                                  make_heading_law, wrap_angle)
 from .parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
                                register, registered)
+from .joint import CompliantPD, JointContext, JointLaw, PFLJointLaw
 from .los import IntegralLOS, PathTangentialLOS
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
@@ -35,9 +37,9 @@ from .pfl import PFLTerms, pfl_terms
 from .waypoints import Waypoints
 
 __all__ = ["AveragedModel", "CascadedHeading", "IntegralLOS", "PathTangentialLOS", "averaged_model",
-           "KINDS", "Circle", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
+           "KINDS", "Circle", "CompliantPD", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
-           "HeadingLawSingular", "JointGains", "Lookahead", "Offset", "PFLTerms", "Param", "Part",
+           "HeadingLawSingular", "JointContext", "JointGains", "JointLaw", "Lookahead", "Offset", "PFLJointLaw", "PFLTerms", "Param", "Part",
            "PaperHeadingLaw", "Path", "PathFollowingController", "PointLOS", "ReferenceFilter",
            "SaturatedHeadingPD", "Serpenoid", "Setup", "Sine", "Slope", "Straight", "Waypoints", "ZeroOffset",
            "joint_law", "load_plugins", "lookup", "make_heading_law", "make_part", "make_path", "param",

@@ -1,7 +1,6 @@
 """The parts a controller is made of, and the one registry that names them.
 
-A path-following controller (``controllers.PathFollowingController``) is four exchangeable parts around
-two fixed laws of the paper:
+A path-following controller (``controllers.PathFollowingController``) is five exchangeable parts:
 
 ==========  ===========================================================  =============================
 kind        what it decides                                              stock parts
@@ -13,12 +12,13 @@ guidance    the desired heading theta_d from the CM and the path          lookah
 heading     the joint offset phi0 that steers theta_bar to theta_d        pd, paper, zero, constant,
             (eqs. 32-40 and the laws that replace them)                   cascaded
 gait        the body wave S_i(t) of the joint reference (eq. 28)          serpenoid
+joint       the torques that make the joints follow q_ref: the paper's    pfl, pd
+            joint law (29) through PFL (21), or a compliant servo
 ==========  ===========================================================  =============================
 
-The joint law (29) and the partial feedback linearization (21) are the paper's and are not exchangeable.
-
 A part is a frozen dataclass that subclasses the kind's base class (``controllers.paths.Path``,
-``controllers.guidance.Guidance``, ``controllers.heading.HeadingLaw``, ``controllers.gait.Gait``), with
+``controllers.guidance.Guidance``, ``controllers.heading.HeadingLaw``, ``controllers.gait.Gait``,
+``controllers.joint.JointLaw``), with
 
 * ``name``: the name it is selected by (``--heading-law pd``, ``[heading] law = "pd"``);
 * typed parameters declared with :func:`param`: a default, a unit and a valid range. The range is
@@ -78,6 +78,7 @@ KINDS = MappingProxyType({
     "guidance": "the desired heading theta_d (eqs. 57-58)",
     "heading": "the joint offset phi0 that steers the heading (eqs. 32-40)",
     "gait": "the body wave S(t) of the joint reference (eq. 28)",
+    "joint": "the joint torques that track q_ref (eqs. 29 and 21, or a compliant servo)",
 })
 
 #: entry-point group of installed distributions that provide parts
@@ -295,7 +296,7 @@ def register(cls=None, *, replace: bool = False):
     def add(c):
         if not (isinstance(c, type) and issubclass(c, Part) and dataclasses.is_dataclass(c)):
             raise TypeError(f"{c!r} is not a part: expected a dataclass subclassing a part base class "
-                            "(Path, Guidance, HeadingLaw or Gait)")
+                            "(Path, Guidance, HeadingLaw, Gait or JointLaw)")
         if c.kind not in KINDS:
             raise TypeError(f"{c.__name__}.kind = {c.kind!r}; expected one of {', '.join(KINDS)}")
         if not isinstance(c.name, str) or not c.name or not c.name.replace("_", "").replace("-", "").isalnum():
@@ -331,7 +332,7 @@ def _load_entry_points() -> None:
 
 def _ensure_stock() -> None:
     # the stock parts register themselves when their modules are imported
-    from . import cascaded, gait, guidance, heading, los, paths, waypoints  # noqa: F401
+    from . import cascaded, gait, guidance, heading, joint, los, paths, waypoints  # noqa: F401
 
 
 def registry_view(kind: str) -> MappingProxyType:

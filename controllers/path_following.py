@@ -7,13 +7,15 @@ At each control instant t, from the observed state:
    theta~ = wrap(theta_d - theta_bar);
 2. the gait gives S(t), S'(t), S''(t) (eq. 28 without the offset);
 3. the heading law gives the offset phi0 and its derivatives (eqs. 32-40, or another law);
-4. the joint reference q_ref = S(t) + phi0 (eq. 28) and the joint law give vartheta (eq. 29);
-5. partial feedback linearization turns vartheta into joint torques (eq. 21) from mj_fullM, qfrc_bias
-   and the generalized friction (the plant's, or the controller's own model where it is given a
-   ``robot`` whose friction or ground differs from the plant's: a model mismatch).
+4. the joint reference q_ref = S(t) + phi0 (eq. 28) and the joint law give the torques: by default the
+   paper's, vartheta (eq. 29) turned into torques by partial feedback linearization (eq. 21) from
+   mj_fullM, qfrc_bias and the generalized friction (the plant's, or the controller's own model where
+   it is given a ``robot`` whose friction or ground differs from the plant's: a model mismatch);
+5. the PFL terms are computed at every instant (once, shared with a heading law that asks), for
+   sum beta in the record, whichever joint law runs.
 
-The path, the guidance law, the heading law and the gait are parts (``controllers.parts``); the joint
-law and the PFL are the paper's. The C form of this controller (``snake_mj.ccontrol``) evaluates the
+The path, the guidance law, the heading law, the gait and the joint law are parts
+(``controllers.parts``). The C form of this controller (``snake_mj.ccontrol``) evaluates the
 same steps in the same order, with each part's C kernel, or a call back into the part's Python
 implementation where it has none.
 
@@ -29,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gait import JointGains, Serpenoid, joint_law
+from .gait import JointGains, Serpenoid
 from .guidance import Guidance, GuidanceContext, GuidanceOut, Lookahead
+from .joint import JointContext, PFLJointLaw
 from .heading import ConstantOffset, HeadingContext, HeadingLaw, Offset, SaturatedHeadingPD, \
     wrap_angle
 from .pfl import pfl_terms
@@ -155,10 +158,11 @@ class PathFollowingController:
             read it, and where it differs from the plant's (``model_differs``) the PFL uses its friction
             (a model mismatch) instead of the plant's true friction forces, and its gravity (a flat
             model of an inclined plant does not cancel the plant's gravity).
+        joint_law: a joint part (``controllers.joint``), ``PFLJointLaw()`` (eqs. 29, 21) by default.
     """
 
     def __init__(self, path, heading_law=None, gait=None, joint_gains: JointGains | None = None,
-                 gamma_law=None, *, guidance=None, robot=None):
+                 gamma_law=None, *, guidance=None, robot=None, joint_law=None):
         self.path = path
         self.heading_law = _heading_part(heading_law)
         self.gait = gait if gait is not None else Serpenoid()
@@ -166,6 +170,10 @@ class PathFollowingController:
         self.guidance = _guidance_part(guidance if guidance is not None else gamma_law) \
             if path is not None else None
         self.robot = robot
+        self.joint_law = joint_law if joint_law is not None else PFLJointLaw()
+        if getattr(self.joint_law, "kind", None) != "joint" or not callable(self.joint_law):
+            raise TypeError(f"joint_law must be a joint part (controllers.joint.JointLaw), got "
+                            f"{type(self.joint_law).__name__}")
         self.last: ControlInfo | None = None
         self._control_period = None
         self._model = None
@@ -174,7 +182,8 @@ class PathFollowingController:
     @property
     def parts(self) -> dict:
         """The parts by kind (path and guidance are None without a path)."""
-        return {"path": self.path, "guidance": self.guidance, "heading": self.heading_law, "gait": self.gait}
+        return {"path": self.path, "guidance": self.guidance, "heading": self.heading_law, "gait": self.gait,
+                "joint": self.joint_law}
 
     def setup(self, control_period: float, n_links: int, robot=None) -> Setup:
         return Setup(control_period=control_period, n_links=n_links,
@@ -230,14 +239,15 @@ class PathFollowingController:
             heading_error=heading_error, cross_track=float(e), gamma_closest=float(gamma_c), cm=cm,
             cm_velocity=obs.cm_velocity, q=q, q_dot=q_dot, gait=gait, gait_part=self.gait,
             joint_gains=self.joint_gains, robot=self._model, pfl=pfl), self._heading_mem)
-        # 4. joint law (28)-(29)
+        # 4. joint law: by default (29) and PFL (21)
         S, S_dot, S_ddot = gait
         q_ref = S + off.phi0                                         # eq. (28)
-        vartheta = joint_law(self.joint_gains, q_ref, S_dot + off.phi0_dot, S_ddot + off.phi0_ddot,
-                             q, q_dot)                                # eq. (29)
-        # 5. PFL
+        tau = self.joint_law(_make(JointContext, t=t, q_ref=q_ref, q_ref_dot=S_dot + off.phi0_dot,
+                                   q_ref_ddot=S_ddot + off.phi0_ddot, q=q, q_dot=q_dot,
+                                   joint_gains=self.joint_gains, pfl=pfl,
+                                   contacts=getattr(obs, "contacts", None)))
+        # 5. the PFL terms, for the record
         terms = pfl()
-        tau = terms.torque(vartheta)                                 # eq. (21)
         self.last = _make(ControlInfo, q_ref=q_ref, phi0=float(off.phi0), theta_d=theta_d,
                           heading_error=heading_error, cross_track=float(e), gamma=float(g.gamma),
                           sum_beta=sum(terms.beta.tolist()), phi0_demanded=float(off.phi0_demanded),
@@ -259,8 +269,10 @@ def model_differs(a, b) -> bool:
 class GaitController(PathFollowingController):
     """The gait with a constant offset phi0 under the joint law and PFL (no path, no guidance)."""
 
-    def __init__(self, gait=None, joint_gains: JointGains | None = None, phi0: float = 0.0, *, robot=None):
-        super().__init__(None, ConstantOffset(phi0=phi0), gait=gait, joint_gains=joint_gains, robot=robot)
+    def __init__(self, gait=None, joint_gains: JointGains | None = None, phi0: float = 0.0, *, robot=None,
+                 joint_law=None):
+        super().__init__(None, ConstantOffset(phi0=phi0), gait=gait, joint_gains=joint_gains, robot=robot,
+                         joint_law=joint_law)
 
     @property
     def phi0(self) -> float:

@@ -12,8 +12,8 @@
 //             -> theta_d; theta~ = wrap(theta_d - theta_bar)                                (eqs. 57-58)
 //   gait      the gait part -> S, S', S''                                                     (eq. 28)
 //   heading   the heading part -> phi0, phi0', phi0''
-//   joint     vartheta = q_ref'' + k_d (q_ref' - q') + k_p (q_ref - q)                         (eq. 29)
-//   PFL       tau = Schur vartheta + offset                                                    (eq. 21)
+//   joint     the joint part -> tau; the paper's (pfl): vartheta = q_ref'' + k_d (q_ref' - q')
+//             + k_p (q_ref - q) (eq. 29), tau = Schur vartheta + offset (eq. 21)
 //
 // It writes the torques into d->ctrl at the motors' ids and one row of the run's sample table (the
 // signals of snake_mj/signals.py) into out. It never steps. Two entries:
@@ -44,14 +44,14 @@
 
 #include "_csnake.h"
 
-#define SNAKE_CONTROL_FORMAT 2
+#define SNAKE_CONTROL_FORMAT 3
 // N <= SNAKE_MAX_LINKS keeps every size and offset the evaluation computes in int ((N + 2)^2 doubles of
 // the mass matrix ~ 1e8); the sizes themselves are computed in 64 bits and refused (-1) beyond it.
 #define SNAKE_MAX_LINKS 10000
 // the largest configuration snake_control_check reads (entries are indexed in int)
 #define SNAKE_MAX_CONFIG (1LL << 30)
 
-// layout of the configuration (format 2); keep in sync with snake_mj/ccontrol.py (_HEADER)
+// layout of the configuration (format 3); keep in sync with snake_mj/ccontrol.py (_HEADER)
 enum {
   K_FORMAT = 0,
   K_NLINKS,                            // N
@@ -68,6 +68,7 @@ enum {
   K_ARRAYS_AT,                         // joint qpos (N-1), joint dofs (N-1), motors (N-1), a_j (N)
   K_MEM_SIZE,                          // doubles of mem
   K_SIZE,                              // doubles of the whole configuration
+  K_JOINT, K_JOINT_AT, K_JOINT_N,      // the joint law's kernel (always one), parameters at, count
   K_HEADER
 };
 
@@ -191,6 +192,13 @@ SNAKE_EXPORT int snake_control_check(const mjModel* m, const double* cfg, long l
                             : i == 2 ? SNAKE_HEADINGS[id].check(p, np) : SNAKE_GAITS[id].check(p, np);
     }
     if (bad) return (int)cfg[parts[i].at] + bad;
+  }
+  if (!is_int_in(cfg[K_JOINT], 0, SNAKE_NJOINTS - 1)) return K_JOINT + 1;
+  if (!is_int_in(cfg[K_JOINT_AT], K_HEADER, (double)ncfg)) return K_JOINT_AT + 1;
+  if (!is_int_in(cfg[K_JOINT_N], 0, (double)ncfg - cfg[K_JOINT_AT])) return K_JOINT_N + 1;
+  {
+    const int bad = SNAKE_JOINTS[(int)cfg[K_JOINT]].check(cfg + (long long)cfg[K_JOINT_AT], (int)cfg[K_JOINT_N]);
+    if (bad) return (int)cfg[K_JOINT_AT] + bad;
   }
   if (cfg[K_GAIT] == SNAKE_NONE || cfg[K_HEADING] == SNAKE_NONE) return K_GAIT + 1;
   if ((cfg[K_PATH] == SNAKE_NONE) != (cfg[K_GUIDANCE] == SNAKE_NONE)) return K_GUIDANCE + 1;
@@ -540,17 +548,18 @@ static int evaluate(const snake_control_t* h, mjData* d, double t) {
   const double phi0 = hout[HOUT_PHI0_AT], phi0_dot = hout[HOUT_PHI0_DOT_AT];
   const double phi0_ddot = hout[HOUT_PHI0_DDOT_AT];
 
-  // joint law (eqs. 28-29) and PFL (eq. 21)
-  const double kp = cfg[K_KP], kd = cfg[K_KD];
+  // the joint reference (eq. 28) and the joint law (by default eq. 29 with PFL, eq. 21); theta' and the
+  // friction forces' buffer are free again and hold q_ref' and q_ref''
+  double* q_ref_dot = theta_dot;
+  double* q_ref_ddot = forces;
   for (int i = 0; i < nj; i++) {
     q_ref[i] = S[i] + phi0;
-    vartheta[i] = (S_ddot[i] + phi0_ddot) + kd * ((S_dot[i] + phi0_dot) - qd[i]) + kp * (q_ref[i] - q[i]);
+    q_ref_dot[i] = S_dot[i] + phi0_dot;
+    q_ref_ddot[i] = S_ddot[i] + phi0_ddot;
   }
-  for (int i = 0; i < nj; i++) {
-    double acc = 0;
-    for (int j = 0; j < nj; j++) acc += schur[i * nj + j] * vartheta[j];
-    tau[i] = acc + offset[i];
-  }
+  SNAKE_JOINTS[(int)cfg[K_JOINT]].eval(cfg + (long long)cfg[K_JOINT_AT], (int)cfg[K_JOINT_N], nj, q_ref,
+                                       q_ref_dot, q_ref_ddot, q, qd, cfg[K_KP], cfg[K_KD], schur, offset,
+                                       vartheta, tau);
   out[sig[SIG_PHI0]] = phi0;
   out[sig[SIG_THETA_D]] = theta_d;
   out[sig[SIG_HEADING_ERROR]] = heading_error;

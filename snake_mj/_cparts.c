@@ -9,6 +9,7 @@
 //   heading   zero, constant, pd                     controllers/heading.py
 //             cascaded                               controllers/cascaded.py
 //   gait      serpenoid                              controllers/gait.py
+//   joint     pfl, pd                                controllers/joint.py
 //
 // A new kernel is a set of functions here and one entry in the kind's table at the end of this file; the
 // Python part names it by its table name (``c_kernel = "..."``).
@@ -812,7 +813,62 @@ static void serpenoid_eval(const double* p, int np, double t, int nj, double* s,
   }
 }
 
+// =============================================================================== joint laws
+// pfl: vartheta = q_ref'' + k_d (q_ref' - q') + k_p (q_ref - q) (eq. 29), tau = Schur vartheta + offset
+// (eq. 21); no parameters of its own (the gains are the controller's)
+static int pfl_joint_check(const double* p, int np) {
+  (void)p;
+  return np == 0 ? 0 : 1;
+}
+static void pfl_joint_eval(const double* p, int np, int nj, const double* q_ref, const double* q_ref_dot,
+                           const double* q_ref_ddot, const double* q, const double* q_dot, double kp, double kd,
+                           const double* schur, const double* offset, double* vartheta, double* tau) {
+  (void)p;
+  (void)np;
+  for (int i = 0; i < nj; i++) {
+    vartheta[i] = q_ref_ddot[i] + kd * (q_ref_dot[i] - q_dot[i]) + kp * (q_ref[i] - q[i]);
+  }
+  for (int i = 0; i < nj; i++) {
+    double acc = 0;
+    for (int j = 0; j < nj; j++) acc += schur[i * nj + j] * vartheta[j];
+    tau[i] = acc + offset[i];
+  }
+}
+
+// pd: tau = sat(k_p (q_ref - q) + k_d (q_ref' - q')), |tau| <= limit (0: none); params (k_p, k_d, limit)
+static int pd_joint_check(const double* p, int np) {
+  if (np != 3) return 1;
+  int bad = all_finite(p, np);
+  if (bad) return bad;
+  if (!(p[0] > 0)) return 1;
+  if (!(p[1] >= 0)) return 2;
+  return p[2] >= 0 ? 0 : 3;
+}
+static void pd_joint_eval(const double* p, int np, int nj, const double* q_ref, const double* q_ref_dot,
+                          const double* q_ref_ddot, const double* q, const double* q_dot, double kp, double kd,
+                          const double* schur, const double* offset, double* work, double* tau) {
+  (void)np;
+  (void)q_ref_ddot;
+  (void)kp;
+  (void)kd;
+  (void)schur;
+  (void)offset;
+  (void)work;
+  const double k_p = p[0], k_d = p[1], limit = p[2];
+  for (int i = 0; i < nj; i++) {
+    double f = k_p * (q_ref[i] - q[i]) + k_d * (q_ref_dot[i] - q_dot[i]);
+    if (limit > 0) f = fmin(fmax(f, -limit), limit);  // np.clip(f, -limit, limit)
+    tau[i] = f;
+  }
+}
+
 // =============================================================================== tables
+const snake_joint_kernel SNAKE_JOINTS[] = {
+    {"pfl", pfl_joint_check, pfl_joint_eval},
+    {"pd", pd_joint_check, pd_joint_eval},
+};
+const int SNAKE_NJOINTS = sizeof(SNAKE_JOINTS) / sizeof(SNAKE_JOINTS[0]);
+
 const snake_path_kernel SNAKE_PATHS[] = {
     {"slope", slope_check, slope_project, slope_point, slope_tangent, slope_lookahead, zero_curvature,
      slope_arc_length},
@@ -859,6 +915,8 @@ SNAKE_EXPORT int snake_kernel_id(const char* kind, const char* name) {
     for (int i = 0; i < SNAKE_NHEADINGS; i++) if (strcmp(SNAKE_HEADINGS[i].name, name) == 0) return i;
   } else if (strcmp(kind, "gait") == 0) {
     for (int i = 0; i < SNAKE_NGAITS; i++) if (strcmp(SNAKE_GAITS[i].name, name) == 0) return i;
+  } else if (strcmp(kind, "joint") == 0) {
+    for (int i = 0; i < SNAKE_NJOINTS; i++) if (strcmp(SNAKE_JOINTS[i].name, name) == 0) return i;
   }
   return -1;
 }

@@ -107,6 +107,18 @@ typedef struct {
   void (*eval)(const double* p, int np, double t, int nj, double* s, double* s_dot, double* s_ddot);
 } snake_gait_kernel;
 
+// A joint law (controllers/joint.py): the torques tau (nj) from the reference, the state, the
+// configuration's joint gains (eq. 29) and the PFL terms (eq. 21); work holds nj doubles of scratch.
+typedef struct {
+  const char* name;
+  int (*check)(const double* p, int np);
+  void (*eval)(const double* p, int np, int nj, const double* q_ref, const double* q_ref_dot,
+               const double* q_ref_ddot, const double* q, const double* q_dot, double kp, double kd,
+               const double* schur, const double* offset, double* work, double* tau);
+} snake_joint_kernel;
+
+extern const snake_joint_kernel SNAKE_JOINTS[];
+extern const int SNAKE_NJOINTS;
 extern const snake_path_kernel SNAKE_PATHS[];
 extern const int SNAKE_NPATHS;
 extern const snake_guidance_kernel SNAKE_GUIDANCES[];

@@ -47,11 +47,12 @@ from snake_mj.state import head_offset_coefficients
 __all__ = ["CODE", "CODES", "CController", "KINDS", "NoCForm", "TICK", "compile_controller", "kernel_of",
            "plan"]
 
-#: the configuration's header (the K_* enum of _ccontrol.c, format 2)
-_FORMAT = 2
+#: the configuration's header (the K_* enum of _ccontrol.c, format 3)
+_FORMAT = 3
 _HEADER = ("format n_links root_qx root_qy root_qyaw root_vx root_vy root_vyaw k_p k_d control_period "
            "path path_at path_n guidance guidance_at guidance_n guidance_mem heading heading_at heading_n "
-           "heading_mem gait gait_at gait_n nominal_friction robot_at arrays_at mem_size size").split()
+           "heading_mem gait gait_at gait_n nominal_friction robot_at arrays_at mem_size size joint joint_at "
+           "joint_n").split()
 _NONE, _HOOK = -1, -2
 #: the stack's own memory before the parts' (the closest-point hint)
 _STACK_MEMORY = 2
@@ -97,6 +98,10 @@ def plan(controller, strict: bool = False) -> dict | str:
         return (f"the controller {type(controller).__name__} has no C form (a PathFollowingController or "
                 "GaitController has: its parts run in C, or are called back where they have no kernel)")
     out = {}
+    joint = controller.parts.get("joint")
+    if joint is not None and kernel_of(joint) is None:
+        return (f"the joint law {getattr(joint, 'name', type(joint).__name__)!r} ({type(joint).__name__}) has no "
+                "C kernel (a joint law is not called back: the whole controller then runs in Python)")
     for kind, part in controller.parts.items():
         if part is None:
             out[kind] = None
@@ -266,6 +271,13 @@ class CController:
                                                    arr.size)
                 c[f"{kind}_mem"] = mem
                 mem += max(need, 0)
+        joint = self.controller.parts["joint"]
+        kid = lib.snake_kernel_id(b"joint", kernel_of(joint).encode())
+        numbers = c_params(joint, self.setup)
+        self._kernel_ids["joint"] = kid
+        c["joint"], c["joint_at"], c["joint_n"] = kid, at, len(numbers)
+        blocks += numbers
+        at += len(numbers)
         robot = [float(getattr(self._robot, s.name)) for s in signals.ROBOT]
         c["robot_at"] = at
         blocks += robot

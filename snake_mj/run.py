@@ -74,14 +74,15 @@ _RECORDING_PER_ROW, _RECORDING_STATIC = 1.5, 512 * 2**10
 # flag -> scenario key (flags override the config file); --KIND.PARAM flags map to "KIND.PARAM"
 _FLAG_KEYS = {
     "path": "path", "heading_law": "heading", "guidance": "guidance", "gamma_law": "guidance",
-    "gait": "gait", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
+    "gait": "gait", "joint_law": "joint", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
     "control_period": "control_period", "c_t": "c_t", "c_n": "c_n", "mu_t": "mu_t", "mu_n": "mu_n",
     "lookahead": "lookahead", "gamma_rate": "gamma_rate", "integrator": "integrator", "friction": "friction",
     "incline": "incline", "incline_direction": "incline_direction", "friction_mismatch": "friction_mismatch",
     "torque_limit": "torque_limit",
     "regularize": "regularize",
 }
-_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait"}
+_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait",
+               "joint": "--joint-law"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -117,11 +118,14 @@ def _parser() -> argparse.ArgumentParser:
                        help=f"heading law: {_names('heading')} (default: pd, converges; paper: eqs. (32), (34), "
                             "(40) as written)")
     parts.add_argument("--gait", metavar="NAME", help=f"gait: {_names('gait')} (default: serpenoid)")
+    parts.add_argument("--joint-law", metavar="NAME",
+                       help=f"joint law: {_names('joint')} (default: pfl, eqs. (29) with PFL (21); pd: a compliant "
+                            "servo)")
     parts.add_argument("--regularize", action="store_true", default=None,
                        help="paper law: floor |sum beta| and clip phi0 instead of stopping (not the paper's law)")
     parts.add_argument("--lookahead", type=float, help="look-ahead distance Delta [m] (--guidance.distance)")
     parts.add_argument("--gamma-rate", type=float, help="d gamma/dt for --guidance rate (--guidance.rate)")
-    for kind in ("path", "guidance", "heading", "gait"):
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         seen = {}
         for name, cls in registered(kind).items():
             for spec in parameters(cls):

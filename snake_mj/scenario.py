@@ -6,8 +6,10 @@ k_d = 200, the slope path kappa_1 = -1, kappa_2 = 2, an initial CM error (p~_x, 
 p_d(0), control at 1 kHz. The snake starts straight and at rest with heading 0 (the paper does not state
 its initial shape).
 
-A scenario nests the controller's four parts (``controllers.parts``): ``path``, ``guidance``, ``heading``
-and ``gait``, each a registered part with its parameters. The default heading law is ``"pd"``
+A scenario nests the controller's five parts (``controllers.parts``): ``path``, ``guidance``,
+``heading``, ``gait`` and ``joint`` (the joint law: ``"pfl"``, the paper's (29) with PFL (21), whose
+gains are the top-level ``k_p``, ``k_d``; or ``"pd"``, a compliant servo with its own gains), each a
+registered part with its parameters. The default heading law is ``"pd"``
 (``SaturatedHeadingPD``), because the paper's law as written stops at its first singularity (see the
 README); ``heading = "paper"`` selects it. Any registered part, a plugin's included, is selected the same
 way, by name, with its parameters.
@@ -18,7 +20,8 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   the disturbances (``incline`` and ``incline_direction`` in degrees, ``friction_mismatch``,
   ``torque_limit``) change the plant only: ``params()`` is the plant, ``controller_params()`` the
   controller's model of it (the nominal robot on flat ground);
-* a part by name: ``heading = "paper"``, or a table ``[heading] law = "paper"`` (``name`` works too, and
+* a part by name: ``heading = "paper"``, or a table ``[heading] law = "paper"`` (``[joint] law = "pd"``;
+  ``name`` works too, and
   is what paths and gaits use: ``[path] name = "circle"``) with its parameters beside it;
 * a part's parameter as a dotted key: ``"heading.k_p" = 0.8`` (the parameters of the selected part; a
   new selection starts from the new part's defaults);
@@ -53,6 +56,7 @@ import numpy as np
 from snake_mj.controllers.gait import Gait, JointGains, Serpenoid
 from snake_mj.controllers.guidance import Guidance, Lookahead
 from snake_mj.controllers.heading import HeadingLaw, SaturatedHeadingPD
+from snake_mj.controllers.joint import JointLaw, PFLJointLaw
 from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
 from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.controllers.paths import Path, Slope
@@ -66,13 +70,14 @@ __all__ = ["ALIASES", "INTEGRATORS", "Layer", "PART_FIELDS", "Scenario"]
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 #: the fields that hold parts, and the base class of each
-PART_FIELDS = {"path": Path, "guidance": Guidance, "heading": HeadingLaw, "gait": Gait}
+PART_FIELDS = {"path": Path, "guidance": Guidance, "heading": HeadingLaw, "gait": Gait, "joint": JointLaw}
 #: the keys that select a part inside its table
 _SELECTORS = ("law", "name")
 
 #: earlier flat key -> (kind, parameter or None for the selection, the part it belongs to)
 ALIASES: dict[str, tuple[str, str | None, str | None]] = {
     "heading_law": ("heading", None, None),
+    "joint_law": ("joint", None, None),
     "gamma_law": ("guidance", None, None),
     "kappa_1": ("path", "kappa_1", "slope"),
     "kappa_2": ("path", "kappa_2", "slope"),
@@ -116,6 +121,7 @@ class Scenario:
     guidance: Guidance = field(default_factory=Lookahead)
     heading: HeadingLaw = field(default_factory=SaturatedHeadingPD)
     gait: Gait = field(default_factory=Serpenoid)
+    joint: JointLaw = field(default_factory=PFLJointLaw)   # the joint law: "pfl" (eqs. 29, 21) or "pd"
     # initial condition (Sec. 8)
     initial_error_x: float = 3.0     # p~_x(0) = p_xd(0) - p_x(0) [m]
     initial_error_y: float = 2.0     # p~_y(0) [m]
@@ -231,7 +237,7 @@ class Scenario:
         """The controller, with the nominal model ``controller_params()`` where the plant differs from it."""
         nominal = self.controller_params()
         return PathFollowingController(self.path, self.heading, gait=self.gait, joint_gains=self.joint_gains(),
-                                       guidance=self.guidance,
+                                       guidance=self.guidance, joint_law=self.joint,
                                        robot=nominal if nominal != self.params() else None)
 
     def path_polyline(self, n: int = 2000) -> np.ndarray:
@@ -270,7 +276,7 @@ class Scenario:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in PART_FIELDS:
-                key = "law" if f.name in ("heading", "guidance") else "name"
+                key = "law" if f.name in ("heading", "guidance", "joint") else "name"
                 out[f.name] = {key: value.name, **value.values()}
             elif f.name == "plugins":
                 out[f.name] = list(value)

@@ -341,7 +341,7 @@ class Simulation:
         self._finished = False
 
     def set_part(self, kind: str, part) -> None:
-        """Replace the controller's part of ``kind`` ("path", "guidance", "heading", "gait") between
+        """Replace the controller's part of ``kind`` ("path", "guidance", "heading", "gait", "joint") between
         ``advance`` calls; it takes effect from the current control instant. The part's memory (a filter,
         an integrator) is kept if it is of the same class, else it starts afresh. The C form keeps running:
         where the new part has the same kernel only its parameters are rewritten, else the C form is
@@ -351,7 +351,8 @@ class Simulation:
             raise ParameterError("kind", kind, f"a kind of part this controller has: "
                                  f"{', '.join(k for k, v in (parts or {}).items() if v is not None)}")
         old = parts[kind]
-        attribute = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait"}[kind]
+        attribute = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait",
+                     "joint": "joint_law"}[kind]
         setattr(self.controller, attribute, part)
         if kind in ("guidance", "heading") and type(part) is not type(old):
             setup = self.controller.setup(self.control_period, self.params.n_links, self.params)

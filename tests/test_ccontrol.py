@@ -349,7 +349,7 @@ def test_configuration_is_checked_by_the_library():
     fast = cc.compile_controller(CONTROLLERS["slope-pd"](), plant)
     good = fast.config.copy()
     header = cc._HEADER
-    for key, value in (("path", 7.0), ("heading", 9.0), ("format", 3.0), ("n_links", 5.0),
+    for key, value in (("path", 7.0), ("heading", 9.0), ("format", float(cc._FORMAT + 1)), ("joint", 9.0), ("n_links", 5.0),
                        ("k_p", math.nan), ("mem_size", 1e12), ("size", 3.0), ("path_at", -1.0)):
         fast.config[:] = good
         fast.config[header.index(key)] = value
