@@ -560,6 +560,8 @@ static int evaluate(const snake_control_t* h, mjData* d, double t) {
   SNAKE_JOINTS[(int)cfg[K_JOINT]].eval(cfg + (long long)cfg[K_JOINT_AT], (int)cfg[K_JOINT_N], nj, q_ref,
                                        q_ref_dot, q_ref_ddot, q, qd, cfg[K_KP], cfg[K_KD], schur, offset,
                                        vartheta, tau);
+  // the contact signals are the loop's (snake_mj.contacts, from the last completed step): zero here
+  memset(out + sig[SIG_CONTACT_COUNT], 0, sizeof(double) * (size_t)(1 + 7 * n));
   out[sig[SIG_PHI0]] = phi0;
   out[sig[SIG_THETA_D]] = theta_d;
   out[sig[SIG_HEADING_ERROR]] = heading_error;

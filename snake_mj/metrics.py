@@ -19,6 +19,14 @@ out of every statistic; a statistic of no samples is None):
 * ``torque_saturated_fraction`` [-]: the fraction of kept samples at which some joint's demanded torque
   was clamped (0 without a torque limit).
 
+``contact_metrics(traj)`` adds, for runs among obstacles (``snake_mj.contacts``; all zero without):
+
+* ``contact_fraction`` [-]: the fraction of kept samples with at least one contact;
+* ``max_contacts`` [-]: the most contacts at one sample;
+* ``touched_obstacles`` [-]: how many different obstacles a link touched (at its strongest contact);
+* ``mean_contact_force`` [N]: the mean over the samples with contact of the sum of the links' normal
+  forces; ``max_contact_force`` [N]: the largest normal force on one link at one sample.
+
 The torque statistics see only the kept samples: with ``sample_every = 10`` at 1 kHz control they are
 sampled at 100 Hz, which resolves the gait (0.2 Hz and its harmonics) but can miss a peak shorter than
 10 ms.
@@ -30,7 +38,11 @@ import math
 
 import numpy as np
 
-__all__ = ["CROSS_TRACK_BAND", "METRIC_KEYS", "run_metrics"]
+__all__ = ["CONTACT_KEYS", "CROSS_TRACK_BAND", "METRIC_KEYS", "contact_metrics", "run_metrics"]
+
+#: the keys of ``contact_metrics``, in order
+CONTACT_KEYS = ("contact_fraction", "max_contacts", "touched_obstacles", "mean_contact_force",
+                "max_contact_force")
 
 #: |e| band of ``time_to_5cm`` [m]
 CROSS_TRACK_BAND = 0.05
@@ -138,4 +150,24 @@ def run_metrics(traj, path=None) -> dict:
         "max_abs_torque": max_tau,
         "max_abs_torque_demanded": _stat(np.max, np.abs(demanded).ravel()) if demanded.size else None,
         "torque_saturated_fraction": float(clamped.mean()) if clamped.size else None,
+    }
+
+
+def contact_metrics(traj) -> dict:
+    """The contact statistics of the module docstring (NaN samples left out; None of no samples)."""
+    count = np.asarray(traj.contact_count, float)
+    ok = np.isfinite(count)
+    if not ok.any():
+        return dict.fromkeys(CONTACT_KEYS)
+    count = count[ok]
+    normal = np.nan_to_num(np.asarray(traj.contact_normal, float)[ok])
+    ids = np.asarray(traj.contact_obstacle, float)[ok]
+    touching = count > 0
+    total = normal.sum(axis=1)
+    return {
+        "contact_fraction": float(touching.mean()),
+        "max_contacts": int(count.max()),
+        "touched_obstacles": int(np.unique(ids[np.isfinite(ids) & (ids > 0)]).size),
+        "mean_contact_force": float(total[touching].mean()) if touching.any() else 0.0,
+        "max_contact_force": float(normal.max()),
     }

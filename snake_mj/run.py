@@ -44,7 +44,7 @@ import numpy as np
 from snake_mj.metrics import run_metrics
 from snake_mj.controllers.parts import load_plugins, parameters, registered
 from snake_mj import limits
-from snake_mj.metrics import run_metrics
+from snake_mj.metrics import contact_metrics, run_metrics
 from snake_mj.params import ParameterError
 from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Layer, Scenario
@@ -359,6 +359,7 @@ def summarize(traj, duration: float, path=None) -> dict:
         "real_time_factor": sim_time / traj.wall_time if traj.wall_time > 0 else None,
         "controller_backend": traj.controller_backend,
         **run_metrics(traj, path),
+        **contact_metrics(traj),
         "final_cm": traj.cm[-1].tolist() if n else None,
     }
 

@@ -26,7 +26,7 @@ import hashlib
 import sys
 from dataclasses import dataclass
 
-__all__ = ["GAIT_IN", "GAIT_OUT", "GUIDANCE_IN", "GUIDANCE_OUT", "HEADING_IN", "HEADING_OUT", "LAYOUTS",
+__all__ = ["CONTACT_SIGNALS", "GAIT_IN", "GAIT_OUT", "GUIDANCE_IN", "GUIDANCE_OUT", "HEADING_IN", "HEADING_OUT", "LAYOUTS",
            "Layout", "PATH_OPS", "ROBOT", "SIGNALS", "Signal", "header"]
 
 _WIDTH_CODES = {"1": 0, "2": 1, "J": 2, "N": 3, "JJ": 4}
@@ -137,7 +137,25 @@ SIGNALS = Layout("signals", "SIG", (
     Signal("phi0_demanded", "1", "rad", "the heading law's offset before saturation or clipping"),
     Signal("applied_torques", "J", "N m", "the joint torques the actuators apply on [t_k, t_k+1): the "
            "demanded ones clamped to the torque limit (equal to them without one)"),
+    # contacts with obstacles (snake_mj.contacts): those of the last completed physics step, i.e. at the
+    # end of [t_k - T, t_k) (its last integrator stage); zero without obstacles and at t = 0
+    Signal("contact_count", "1", "-", "active contacts between the links and the obstacles",
+           "", "signals/contacts/count", ("contacts",)),
+    Signal("contact_normal", "N", "N", "per link: the sum of its contacts' normal forces (>= 0)", "",
+           "signals/contacts/normal", ("f_n,{i}",)),
+    Signal("contact_tangential", "N", "N", "per link: the sum of the magnitudes of its contacts' friction "
+           "(tangential) forces"),
+    Signal("contact_force_x", "N", "N", "per link: x of the total contact force on it, world axes"),
+    Signal("contact_force_y", "N", "N", "per link: y of the total contact force on it, world axes"),
+    Signal("contact_point_x", "N", "m", "per link: x of its strongest contact's point (0: none)"),
+    Signal("contact_point_y", "N", "m", "per link: y of its strongest contact's point (0: none)"),
+    Signal("contact_obstacle", "N", "-", "per link: id of the obstacle of its strongest contact "
+           "(snake_mj.obstacles numbering, 1-based; 0: no contact)"),
 ), "the record of one control instant: one row of a run's sample table")
+
+#: the contact signals, at the end of the record, in this order (snake_mj.contacts fills them)
+CONTACT_SIGNALS = ("contact_count", "contact_normal", "contact_tangential", "contact_force_x",
+                   "contact_force_y", "contact_point_x", "contact_point_y", "contact_obstacle")
 
 #: the signals that describe the state (the rest come from the controller)
 STATE_SIGNALS = ("t", "cm", "heading", "joint_angles", "link_angles", "cm_velocity", "heading_rate",

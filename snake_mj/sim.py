@@ -30,7 +30,9 @@ A controller is any callable ``(t, state) -> torques`` of shape (N-1,) in the pa
 (positive tau_i drives q_i positive). ``state`` is an ``Observation``: a ``SnakeState`` (its arrays are
 read-only) that can also answer ``state.dynamics()`` (mass matrix, bias and friction forces; see
 ``snake_mj.plant.Dynamics``). If the controller has ``reset(control_period)`` it is called first; if it
-has ``last`` (a ``controllers.ControlInfo``) after a call, its internal signals are recorded.
+has ``last`` (a ``controllers.ControlInfo``) after a call, its internal signals are recorded. Among
+obstacles (``obstacles=``) ``state.contacts`` holds the contacts of the last completed step
+(``snake_mj.contacts``: one physics step old; none at t = 0), and the contact signals are recorded.
 
 ``controller_backend=`` chooses how a ``controllers.PathFollowingController`` (or ``GaitController``) is
 evaluated (``snake_mj.ccontrol``):
@@ -90,6 +92,8 @@ class Observation(SnakeState):
     """The state handed to a controller; ``dynamics()`` asks the plant for M, h and tau_f (eq. 9)."""
 
     plant: Plant | None = field(default=None, repr=False)
+    #: the contacts of the last completed step (``snake_mj.contacts.Contacts``); None without obstacles
+    contacts: object = field(default=None, repr=False)
 
     def dynamics(self, nominal: SnakeParams | None = None) -> Dynamics:
         """M, h, tau_f at this state (``snake_mj.Plant.dynamics``; ``nominal``: a controller's own
@@ -99,13 +103,13 @@ class Observation(SnakeState):
         return self.plant.dynamics(nominal)
 
     @classmethod
-    def _trusted(cls, plant: Plant, cm, heading, q, cm_velocity, heading_rate, q_dot) -> Observation:
+    def _trusted(cls, plant: Plant, cm, heading, q, cm_velocity, heading_rate, q_dot, contacts=None) -> Observation:
         """Build without validation (the simulation loop's values are fresh, checked arrays), read-only."""
         for a in (cm, q, cm_velocity, q_dot):
             a.setflags(write=False)
         obs = object.__new__(cls)
         obs.__dict__.update(cm=cm, heading=heading, joint_angles=q, cm_velocity=cm_velocity,
-                            heading_rate=heading_rate, joint_rates=q_dot, plant=plant)
+                            heading_rate=heading_rate, joint_rates=q_dot, plant=plant, contacts=contacts)
         return obs
 
 
@@ -277,6 +281,11 @@ class Simulation:
         self.plant = Plant(params, model)
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # let divergence show
         self._backend_name = controller_backend
+        from snake_mj.contacts import ContactReader, contact_block
+
+        self._contact_cols = contact_block(params.n_links)
+        self._contact_row = np.zeros(self._contact_cols[1] - self._contact_cols[0])
+        self._contacts = ContactReader(model, self.plant.idx) if self.obstacles is not None else None
         self._fast = _c_form(controller_backend, controller, self.plant, self.friction)
         self.reset(initial)
 
@@ -334,6 +343,7 @@ class Simulation:
         if self._fast is not None:
             self._fast.reset(self.control_period)
         self._k = 0
+        self._contact_row[:] = 0.0   # no step completed yet
         self._table = SampleTable(self.params.n_links)
         self._recorded = 0
         self._status, self._message, self._details = "completed", "", {}
@@ -442,12 +452,16 @@ class Simulation:
         isfinite, state_arrays, trusted, step = math.isfinite, plant.state_arrays, Observation._trusted, \
             mujoco.mj_step
         observe = self.recorder is not None or self.progress is not None
+        reader, crow, (c_lo, c_hi) = self._contacts, self._contact_row, self._contact_cols
+        if reader is not None:
+            from snake_mj.contacts import Contacts
         with self._friction_context() as stage:
             stage_errors = stage.errors if stage is not None else ()  # raised inside a step (signals)
             for k in range(k0, last + 1):
                 t = k * dt
                 cm, heading, q, cmv, hr, qd, theta = state_arrays()
-                obs = trusted(plant, cm, heading, q, cmv, hr, qd)
+                obs = trusted(plant, cm, heading, q, cmv, hr, qd,
+                              Contacts.from_block(crow, n) if reader is not None else None)
                 fault = None
                 try:
                     tau = np.asarray(controller(t, obs), dtype=float)
@@ -465,6 +479,7 @@ class Simulation:
                     for (lo, hi), value in zip(state_columns, (cm, q, theta, cmv, qd, tau)):
                         row[lo:hi] = value
                     row[ia_lo:ia_hi] = applied(tau)
+                    row[c_lo:c_hi] = crow
                     info = getattr(controller, "last", None) if fault is None else None
                     if info is not None:
                         for name, lo, hi in columns:
@@ -492,6 +507,8 @@ class Simulation:
                     step(m, d)
                 if stage_errors:
                     raise stage_errors[0]
+                if reader is not None:
+                    reader.read(d, crow)
                 self._k = k + 1
                 if not isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
                     self._stop("diverged", f"t = {t + dt:.4f} s: the state became non-finite", {"t": t + dt})
@@ -559,6 +576,8 @@ class Simulation:
                     mujoco.mj_step(m, d)
                 if stage_errors:
                     raise stage_errors[0]
+                if self._contacts is not None:
+                    self._contacts.read(d, self._contact_row)
                 self._k = k + 1
                 if k % 1000 == 999 and _warned(d):
                     self._stop("diverged", f"t = {t + dt:.4f} s: {_warned(d)}", {"t": t + dt})
@@ -572,6 +591,8 @@ class Simulation:
         row = table.append()
         row[:] = record
         row[table.offsets["t"][0]] = t
+        lo, hi = self._contact_cols
+        row[lo:hi] = self._contact_row
         if faulted:  # as a faulted Python controller: the state, and NaN for what it did not compute
             for name in _INFO_SIGNALS + ("torques", "applied_torques"):
                 lo, hi = table.offsets[name]

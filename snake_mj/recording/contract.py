@@ -20,7 +20,7 @@ from snake_mj import signals as _signals
 
 __all__ = [
     "APPLICATION_ID", "CM", "CM_TRAIL", "CROSS_TRACK", "FOLLOW", "FOLLOW_ARROWS", "GRID", "HEADING",
-    "HEADING_ERROR", "JOINT_ERROR", "JOINT_Q", "JOINT_Q_REF", "PATH", "PHI0", "RUN_LOG", "RUN_PARAMETERS",
+    "HEADING_ERROR", "JOINT_ERROR", "JOINT_Q", "JOINT_Q_REF", "OBSTACLES", "CONTACTS", "CONTACT_SCALE", "PATH", "PHI0", "RUN_LOG", "RUN_PARAMETERS",
     "RUN_STATUS", "SAME_BRANCH", "SNAKE", "SUM_BETA", "TIMELINE", "TORQUE", "WORLD", "EntityColumns",
     "derived_entities", "entity_columns", "same_branch", "series_names", "signal_entities",
 ]
@@ -48,11 +48,17 @@ GRID = "world/grid"                             # static LineStrips3D: a 1 m gro
 CM_TRAIL = "world/cm"                           # Points3D, one point per geometry sample
 FOLLOW = "world/follow"                         # Transform3D: a frame that moves with the CM (no rotation)
 FOLLOW_ARROWS = "world/follow/heading"          # Arrows3D from the CM: θ̄ (green) and θ_d (blue)
+OBSTACLES = "world/obstacles"                   # static Capsules3D: pegs (vertical) and walls (in the plane)
+CONTACTS = "world/contacts"                     # Arrows3D per geometry sample: each touching link's contact
+                                                # force at its strongest contact's point, CONTACT_SCALE m/N
 
 # --- what the run says about itself ----------------------------------------------------------------
 RUN_PARAMETERS = "run/parameters"               # static TextDocument (Markdown): the run's parameters
 RUN_STATUS = "run/status"                       # static TextDocument (Markdown): status, stop cause, numbers
 RUN_LOG = "run/log"                             # TextLog on sim_time: start, warnings, the end or the stop
+
+#: length of a contact force arrow per newton [m/N]
+CONTACT_SCALE = 0.02
 
 #: signal -> the signal on whose branch it is drawn: reference + wrap(angle - reference)
 SAME_BRANCH = {"theta_d": "heading"}

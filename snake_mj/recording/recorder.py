@@ -37,8 +37,9 @@ from snake_mj import signals as _signals
 from snake_mj.params import ParameterError, check_int, check_positive
 from snake_mj.recording.blueprint import default_blueprint
 from snake_mj.recording.contract import (
-    APPLICATION_ID, CM_TRAIL, FOLLOW, FOLLOW_ARROWS, GRID, PATH, RUN_LOG, RUN_PARAMETERS, RUN_STATUS,
-    SAME_BRANCH, SNAKE, TIMELINE, WORLD, derived_entities, entity_columns, same_branch,
+    APPLICATION_ID, CM_TRAIL, CONTACT_SCALE, CONTACTS, FOLLOW, FOLLOW_ARROWS, GRID, OBSTACLES, PATH, RUN_LOG,
+    RUN_PARAMETERS, RUN_STATUS, SAME_BRANCH, SNAKE, TIMELINE, WORLD, derived_entities, entity_columns,
+    same_branch,
 )
 from snake_mj.recording.geometry import capsule_poses, check_polyline, ground_grid, scene_box
 from snake_mj.recording.sinks import RecordingFile, port_open
@@ -114,6 +115,8 @@ class Recorder:
             often [s of wall time], and the file fsync'ed every ``SYNC_S``; ``math.inf``: only per block.
         connect: gRPC URL of a running viewer or proxy (``rerun+http://host:port/proxy``).
         viewer_port: port of the viewer started by ``spawn``.
+        obstacles: the run's ``snake_mj.obstacles.Obstacles`` (drawn in the world at ``OBSTACLES``; the
+            contact forces as arrows at ``CONTACTS``), or None.
 
     Close the recorder (use it as a context manager): ``close()`` sends what is buffered, writes the
     file's footer and renames the file onto ``save``. It is idempotent and may be called from a signal
@@ -126,7 +129,8 @@ class Recorder:
                  application_id: str = APPLICATION_ID, recording_name: str | None = None,
                  recording: rr.RecordingStream | None = None, blueprint=None, parameters=None,
                  geometry_every: int = 10, block_size: int = 1000, connect: str | None = None,
-                 viewer_port: int = DEFAULT_VIEWER_PORT, flush_every_s: float = AUTO_FLUSH_S):
+                 viewer_port: int = DEFAULT_VIEWER_PORT, flush_every_s: float = AUTO_FLUSH_S,
+                 obstacles=None):
         self.n_links = n = check_int("n_links", n_links, 2)
         self.half_length = check_positive("half_length", half_length)
         self.radius = check_positive("radius", radius)
@@ -136,6 +140,7 @@ class Recorder:
         if not self.flush_every_s > 0:
             raise ParameterError("flush_every_s", flush_every_s, "a number of seconds > 0 (math.inf: per block)")
         self._path_xyz = check_polyline(path_polyline)
+        self.obstacles = obstacles if obstacles else None
         if recording is None and save is None and not spawn and connect is None:
             raise ValueError("Recorder needs somewhere to send data: give save=, spawn=True, connect= "
                              "or recording=")
@@ -148,6 +153,7 @@ class Recorder:
         self._i_heading = off["heading"][0]
         self._i_theta_d = off["theta_d"][0] if "theta_d" in off else None
         self._sig_offsets = off
+        self._contact_cols = {name: slice(*off[name]) for name in _signals.CONTACT_SIGNALS if name in off}
         # each signal entity: its columns; the columns drawn on another's branch: (position, reference)
         self._entities = []
         for e in entity_columns(n, layout):
@@ -213,6 +219,8 @@ class Recorder:
         params = scenario.params()
         kwargs.setdefault("path_polyline", scenario.path_polyline())
         kwargs.setdefault("parameters", scenario.flat())
+        if getattr(scenario, "obstacles", None):
+            kwargs.setdefault("obstacles", scenario.obstacles)
         rec = cls(params.n_links, params.link_half_length, params.link_radius, **kwargs)
         parts = ", ".join(f"{kind} {getattr(scenario, kind).describe()}"
                           for kind in ("path", "guidance", "heading", "gait"))
@@ -273,10 +281,54 @@ class Recorder:
                 static=True)
         if self._path_xyz is not None:
             rec.log(PATH, rr.LineStrips3D([self._path_xyz], colors=[(20, 20, 20)], radii=[-1.0]), static=True)
+        if self.obstacles is not None:
+            self._log_obstacles()
         rec.log(RUN_STATUS, rr.TextDocument(
             "### Status: running\n\nThis recording was still being written when it was last saved: the run "
             "did not end cleanly (the process was killed or the machine stopped). It holds the run up to "
             "the last sample shown.", media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _log_obstacles(self) -> None:
+        """The obstacles as static capsules: pegs upright through the plane, walls lying in it."""
+        caps, k = self.obstacles.capsules, self.obstacles.n_pegs
+        h = self.obstacles.peg_height
+        pegs, walls = caps[:k], caps[k:]
+        translations = np.zeros((len(caps), 3), dtype=np.float32)
+        quaternions = np.zeros((len(caps), 4), dtype=np.float32)
+        lengths = np.empty(len(caps), dtype=np.float32)
+        translations[:k, :2], translations[:k, 2] = pegs[:, :2], -h
+        quaternions[:k, 3] = 1.0
+        lengths[:k] = 2 * h
+        if len(walls):
+            d = walls[:, 2:4] - walls[:, 0:2]
+            half = 0.5 * np.hypot(d[:, 0], d[:, 1])
+            t, q = capsule_poses(0.5 * (walls[:, 0:2] + walls[:, 2:4]), np.arctan2(d[:, 1], d[:, 0]), half)
+            translations[k:], quaternions[k:], lengths[k:] = t, q, 2 * half
+        self._rec.log(OBSTACLES, rr.Capsules3D(lengths=lengths, radii=caps[:, 4].astype(np.float32),
+                                               translations=translations, quaternions=quaternions,
+                                               colors=[(120, 120, 130)]), static=True)
+        self._rec.log(CONTACTS, rr.Arrows3D.from_fields(colors=[_RED], radii=[-1.5]), static=True)
+
+    def _send_contacts(self, rows: np.ndarray, times) -> None:
+        """Per geometry row, an arrow for each touching link: its total contact force, from its
+        strongest contact's point, just above the body."""
+        c = self._contact_cols
+        normal = rows[:, c["contact_normal"]]
+        touching = (normal > 0) & np.isfinite(normal)
+        counts = touching.sum(axis=1)
+        origins = np.zeros((int(counts.sum()), 3), dtype=np.float32)
+        vectors = np.zeros_like(origins)
+        origins[:, 0] = rows[:, c["contact_point_x"]][touching]
+        origins[:, 1] = rows[:, c["contact_point_y"]][touching]
+        origins[:, 2] = 1.5 * self.radius
+        vectors[:, 0] = CONTACT_SCALE * rows[:, c["contact_force_x"]][touching]
+        vectors[:, 1] = CONTACT_SCALE * rows[:, c["contact_force_y"]][touching]
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self._rec.send_columns(CONTACTS, indexes=times, columns=[
+            rr.ComponentColumn(rr.Arrows3D.descriptor_origins(), rr.components.Position3DBatch(origins),
+                               offsets=offsets),
+            rr.ComponentColumn(self._D_VECTORS, rr.components.Vector3DBatch(vectors), offsets=offsets),
+        ], strict=True)
 
     def _series_styles(self):
         """(entity, series names, colours) of every signal entity, the derived ones included."""
@@ -526,6 +578,8 @@ class Recorder:
         self._rec.send_columns(FOLLOW_ARROWS, indexes=times, columns=[
             rr.ComponentColumn(self._D_VECTORS, rr.components.Vector3DBatch(vectors.reshape(-1, 3)),
                                offsets=self._offsets(g, 2))], strict=True)
+        if self.obstacles is not None and len(self._contact_cols) == len(_signals.CONTACT_SIGNALS):
+            self._send_contacts(rows, times)
 
     # --- flushing and closing --------------------------------------------------------------------
 
