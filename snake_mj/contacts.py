@@ -5,7 +5,9 @@ After each control period's physics steps the loop (``snake_mj.sim``) reads MuJo
 into the controller's observation (``Observation.contacts``). They are those of the **last completed
 step**: MuJoCo leaves in ``data`` the contacts and forces of the step's last forward pass (with RK4 its
 fourth stage), so at control instant t_k a controller sees the contacts of the step that ended at t_k,
-at most one physics step (and one integrator stage) old; at t = 0 it sees none. Without obstacles every
+at most one physics step (and one integrator stage) old; at t = 0 it sees none. (With the controller in
+C, which does not read them, the loop reads them only before the rows it keeps; a row kept because the
+controller faulted holds the contacts read last.) Without obstacles every
 contact column is zero and nothing is read.
 
 Per link i (1 = tail): ``contact_normal`` the sum of its contacts' normal forces (>= 0, the force along
@@ -93,13 +95,19 @@ class ContactReader:
         self._f = np.zeros(6)
         self._best = np.zeros(n)
         self._rows = {name: (1 + k * n) for k, name in enumerate(signals.CONTACT_SIGNALS[1:])}
+        self._dirty = True   # out may hold contacts (cleared at the next call without any)
 
     def read(self, data: mujoco.MjData, out: np.ndarray) -> None:
-        """Write the contact columns of ``data``'s current contacts into ``out`` (1 + 7 N doubles)."""
-        out[:] = 0.0
+        """Write the contact columns of ``data``'s current contacts into ``out`` (1 + 7 N doubles; a
+        row this reader wrote last, or zeros)."""
         ncon = data.ncon
         if not ncon:
+            if self._dirty:
+                out[:] = 0.0
+                self._dirty = False
             return
+        out[:] = 0.0
+        self._dirty = True
         m, n, f, best = self.model, self.n_links, self._f, self._best
         r = self._rows
         normal, tang, fx, fy = r["contact_normal"], r["contact_tangential"], r["contact_force_x"], r["contact_force_y"]

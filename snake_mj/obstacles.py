@@ -495,10 +495,19 @@ def capsules_overlap(params: SnakeParams, state, obstacles: Obstacles) -> list[t
         return []
     rear, front = link_segments(params, state)
     caps = obstacles.capsules
-    dist = segment_distance(rear[:, None, :], front[:, None, :], caps[None, :, 0:2], caps[None, :, 2:4])
-    depth = params.link_radius + caps[None, :, 4] - dist
+    # only the obstacles whose bounding box comes near the body's (the rest cannot touch it)
+    ends = np.concatenate([rear, front])
+    reach = params.link_radius + caps[:, 4]
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    near = np.flatnonzero((np.minimum(caps[:, 0], caps[:, 2]) - reach <= hi[0])
+                          & (np.maximum(caps[:, 0], caps[:, 2]) + reach >= lo[0])
+                          & (np.minimum(caps[:, 1], caps[:, 3]) - reach <= hi[1])
+                          & (np.maximum(caps[:, 1], caps[:, 3]) + reach >= lo[1]))
+    c = caps[near]
+    dist = segment_distance(rear[:, None, :], front[:, None, :], c[None, :, 0:2], c[None, :, 2:4])
+    depth = params.link_radius + c[None, :, 4] - dist
     links, ids = np.nonzero(depth > 0.0)
-    return [(int(i) + 1, int(k) + 1, float(depth[i, k])) for i, k in zip(links, ids)]
+    return [(int(i) + 1, int(near[k]) + 1, float(depth[i, k])) for i, k in zip(links, ids)]
 
 
 def check_start(params: SnakeParams, state, obstacles: Obstacles, name: str = "obstacles") -> None:

@@ -69,6 +69,8 @@ from snake_mj.state import SnakeState
 __all__ = ["ALIASES", "INTEGRATORS", "Layer", "PART_FIELDS", "Scenario"]
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
+#: the initial body shapes (``Scenario.initial_shape``)
+INITIAL_SHAPES = ("straight", "gait")
 #: the fields that hold parts, and the base class of each
 PART_FIELDS = {"path": Path, "guidance": Guidance, "heading": HeadingLaw, "gait": Gait, "joint": JointLaw}
 #: the keys that select a part inside its table
@@ -126,6 +128,7 @@ class Scenario:
     initial_error_x: float = 3.0     # p~_x(0) = p_xd(0) - p_x(0) [m]
     initial_error_y: float = 2.0     # p~_y(0) [m]
     initial_heading: float = 0.0     # theta_bar(0) [rad]
+    initial_shape: str = "straight"  # "straight" (at rest) or "gait": q(0) = S(0), q'(0) = S'(0) (eq. 28)
     # robot (Sec. 2, 8)
     n_links: int = 4
     link_mass: float = 0.1           # [kg]
@@ -174,7 +177,7 @@ class Scenario:
                           "cannot propel itself forward (eqs. 10-13)", UserWarning, stacklevel=4)
 
     def __post_init__(self) -> None:
-        choices = {"friction": FRICTION_MODES, "integrator": INTEGRATORS}
+        choices = {"friction": FRICTION_MODES, "integrator": INTEGRATORS, "initial_shape": INITIAL_SHAPES}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ParameterError(name, getattr(self, name), f"one of {', '.join(allowed)}")
@@ -251,9 +254,15 @@ class Scenario:
         return path.polyline(g0, g1, n)
 
     def initial_state(self) -> SnakeState:
-        """Straight and at rest, with p(0) = p_d(0) - (p~_x(0), p~_y(0))."""
+        """p(0) = p_d(0) - (p~_x(0), p~_y(0)), heading ``initial_heading``; straight and at rest, or with
+        ``initial_shape = "gait"`` in the gait's shape and moving with it: q(0) = S(0), q'(0) = S'(0)
+        (eq. 28 without the offset; the CM and the heading at rest)."""
         start = np.asarray(self.path.point(0.0), float)
         cm = start - np.array([self.initial_error_x, self.initial_error_y])
+        if self.initial_shape == "gait":
+            S, S_dot, _ = self.gait(0.0, self.n_links - 1)
+            return SnakeState(cm=cm, heading=self.initial_heading, joint_angles=np.asarray(S, float),
+                              joint_rates=np.asarray(S_dot, float))
         return SnakeState.straight(self.n_links, cm=cm, heading=self.initial_heading)
 
     def simulate(self, **kwargs):

@@ -576,7 +576,8 @@ class Simulation:
                     mujoco.mj_step(m, d)
                 if stage_errors:
                     raise stage_errors[0]
-                if self._contacts is not None:
+                if self._contacts is not None and ((k + 1) % every == 0 or k + 1 == last):
+                    # only for the rows kept (the C controller does not read them)
                     self._contacts.read(d, self._contact_row)
                 self._k = k + 1
                 if k % 1000 == 999 and _warned(d):

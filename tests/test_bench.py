@@ -97,8 +97,10 @@ def test_bare_stepping(bench):
 def test_single_runs(bench):
     c = bench[0]["closed_loop"]
     backends = {"stock rec": "native", "stock": "native", "mixed user PD rec": "mixed", "mixed plugin rec": "mixed",
-                "python rec": "python", "python short": "python", "N=32 rec": "native"}
+                "python rec": "python", "python short": "python", "N=32 rec": "native", "500 pegs rec": "native"}
     assert set(c["rows"]) == set(backends)
+    assert set(c["obstacle_ratio"]) == {"us_per_control_step_chunk_best", "cpu_us_per_control_step_chunk_best"}
+    _positive(c["obstacle_ratio"]["cpu_us_per_control_step_chunk_best"], "obstacle ratio")
     for k, v in c["rows"].items():
         assert v["status"] == "completed" and v["statuses"] == ["completed"], k
         assert v["controller_backend"] == backends[k], k

@@ -14,6 +14,8 @@ serpenoid gait, joint law and PFL, from the default initial error):
   ``python short``: the same configuration as the old bench's ``N=4 native python`` row (no recording,
   ``sample_every=1``, ``short_duration``), the "today" the wholly-Python controller is held to;
 * ``N=32 rec``: N = 32, all in C, recording.
+* ``500 pegs rec``: the stock run among 500 pegs (``PEG_FIELD``, a square lattice around the path; issue 17
+  asks at most 2x ``stock rec`` per simulated second, ``obstacle_ratio``).
 
 The rows run interleaved chunk by chunk (``single.interleaved``); the mixed and the wholly-Python runs
 are checked against the C run (the same law must give the same run).
@@ -31,6 +33,9 @@ from .single import RECORDING, SingleRun, interleaved, summary
 from .userparts import UserSaturatedPD
 
 CHUNKS = 20
+#: 500 pegs of radius 3 cm, 0.5 m apart, around the stock run's path (clear of its start)
+PEG_FIELD = {"lattices": [{"kind": "square", "spacing": 0.5, "radius": 0.03, "area": [-6.0, -6.0, 3.5, 6.5],
+                           "offset": [0.0, 0.25]}]}
 
 
 def agreement(a, b) -> dict:
@@ -61,10 +66,12 @@ def measure(sizes: Sizes, bare: dict) -> dict:
         "python rec": SingleRun(Scenario(duration=sizes.python_duration), "python", **RECORDING, keep=True),
         "python short": SingleRun(Scenario(duration=sizes.short_duration), "python"),
         "N=32 rec": SingleRun(Scenario(duration=sizes.n32_duration, n_links=32), **RECORDING),
+        "500 pegs rec": SingleRun(Scenario(duration=D, obstacles=PEG_FIELD), **RECORDING),
     }
     n_rounds = {"stock rec": sizes.scenario_rounds, "stock": sizes.scenario_rounds,
                 "mixed user PD rec": sizes.scenario_rounds, "python rec": sizes.python_rounds,
-                "python short": sizes.short_rounds, "N=32 rec": sizes.n32_rounds}
+                "python short": sizes.short_rounds, "N=32 rec": sizes.n32_rounds,
+                "500 pegs rec": sizes.scenario_rounds}
     law = plugin_law()
     if law is not None:
         runs["mixed plugin rec"] = SingleRun(Scenario(duration=D, heading=law), **RECORDING)
@@ -83,4 +90,8 @@ def measure(sizes: Sizes, bare: dict) -> dict:
                          "python rec vs stock rec": agreement(python, stock)}}
     if law is None:
         out["skipped"] = {"mixed plugin rec": "examples.plugin_heading could not be imported"}
+    a, b = rows["500 pegs rec"], rows["stock rec"]
+    out["obstacle_ratio"] = {k: a[k] / b[k] for k in ("us_per_control_step_chunk_best",
+                                                      "cpu_us_per_control_step_chunk_best")
+                             if a.get(k) and b.get(k)}
     return out

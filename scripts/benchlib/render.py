@@ -143,6 +143,7 @@ _CLOSED_WHAT = {
     "python rec": "the wholly-Python controller, recording",
     "python short": "the wholly-Python controller, no recording, every sample kept (today's row)",
     "N=32 rec": "N = 32, all in C, recording",
+    "500 pegs rec": "the stock run among 500 pegs (issue 17: at most 2x stock rec)",
 }
 
 

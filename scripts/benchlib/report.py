@@ -40,6 +40,8 @@ def closed_loop(section: dict) -> None:
               f"torques {f(v['torque_nm'], '.3g')} N m over {v['samples']} samples")
     for k, why in section.get("skipped", {}).items():
         print(f"  skipped {k}: {why}")
+    for k, v in section.get("obstacle_ratio", {}).items():
+        print(f"  500 pegs rec / stock rec, {k}: {v:.2f} (issue 17: at most 2)")
 
 
 def paths(section: dict) -> None:

@@ -21,7 +21,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the CPU count)")
     p.add_argument("--no-rrd", action="store_true", help="do not write the .rrd recordings")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--suite", choices=("laws", "obstacles"), default="laws",
+                   help="laws (default): the path-following laws; obstacles: peg fields x grounds x controllers "
+                        "(snake_mj.benchmark.obstacles)")
+    p.add_argument("--seeds", type=int, metavar="N", help="obstacles suite: starts per cell (default 20; fewer is a "
+                   "reduced run, not the benchmark)")
     return p
+
+
+def _obstacles(args) -> int:
+    from snake_mj.benchmark.obstacles import run_obstacles
+
+    data = run_obstacles(args.out, quick=args.quick, workers=args.workers, seeds=args.seeds)
+    if not args.quiet:
+        for c in data["cells"]:
+            print(f"hex {c['spacing']:g} m {c['ground']:11s} mu {c['mu']:g} {c['controller']:4s}: success "
+                  f"{c['success_rate']:.0%}, mean speed {c['mean_speed']:.3f} m/s, jams {c['jam_rate']:.0%}")
+        print(f"{data['runs']} runs in {data['wall_time']:.0f} s")
+    return EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: --workers = {args.workers} is invalid; accepted: >= 1\n")
+    if args.suite == "obstacles":
+        return _obstacles(args)
     started = time.perf_counter()
 
     def progress(done, total, result):
