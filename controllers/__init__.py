@@ -29,7 +29,7 @@ from .heading import (ConstantOffset, HeadingContext, HeadingLaw, HeadingLawSing
                                  make_heading_law, wrap_angle)
 from .parts import (KINDS, Param, Part, load_plugins, lookup, make_part, param, parameters,
                                register, registered)
-from .joint import CompliantPD, JointContext, JointLaw, PFLJointLaw
+from .joint import CompliantPD, DirectionalCompliance, JointContext, JointLaw, PFLJointLaw
 from .los import IntegralLOS, PathTangentialLOS
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
@@ -37,7 +37,7 @@ from .pfl import PFLTerms, pfl_terms
 from .waypoints import Waypoints
 
 __all__ = ["AveragedModel", "CascadedHeading", "IntegralLOS", "PathTangentialLOS", "averaged_model",
-           "KINDS", "Circle", "CompliantPD", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
+           "KINDS", "Circle", "CompliantPD", "ConstantOffset", "ConstantRate", "ControlInfo", "DirectionalCompliance", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
            "HeadingLawSingular", "JointContext", "JointGains", "JointLaw", "Lookahead", "Offset", "PFLJointLaw", "PFLTerms", "Param", "Part",
            "PaperHeadingLaw", "Path", "PathFollowingController", "PointLOS", "ReferenceFilter",

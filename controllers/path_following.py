@@ -245,7 +245,7 @@ class PathFollowingController:
         tau = self.joint_law(_make(JointContext, t=t, q_ref=q_ref, q_ref_dot=S_dot + off.phi0_dot,
                                    q_ref_ddot=S_ddot + off.phi0_ddot, q=q, q_dot=q_dot,
                                    joint_gains=self.joint_gains, pfl=pfl,
-                                   contacts=getattr(obs, "contacts", None)))
+                                   contacts=getattr(obs, "contacts", None), heading=heading))
         # 5. the PFL terms, for the record
         terms = pfl()
         self.last = _make(ControlInfo, q_ref=q_ref, phi0=float(off.phi0), theta_d=theta_d,

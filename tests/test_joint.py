@@ -183,3 +183,57 @@ def test_scenario_toml_and_cli_select_the_joint_law(tmp_path):
     summary = json.loads(out.read_text())
     assert summary["scenario"]["joint"] == {"law": "pd", "k_p": 2.0, "k_d": 0.2, "torque_limit": 0.0}
     assert summary["controller_backend"] == "native"
+
+
+def test_directional_compliance_equations(rng):
+    """k_i = k_p (1 + a tanh(((F_i + F_{i+1}) . e(theta_bar)) / F_0)); tau_i = k_i (q_ref - q) + k_d (q_ref' - q');
+    without contacts it is the pd servo."""
+    from snake_mj.contacts import Contacts
+    from snake_mj.controllers import DirectionalCompliance
+
+    n = 5
+    law = DirectionalCompliance(k_p=2.0, k_d=0.1, gain=0.5, force_scale=2.0)
+    heading = 0.7
+    force = np.zeros((n, 2))
+    force[1] = 3.0 * np.array([np.cos(heading), np.sin(heading)])       # link 2 pushed forward, 3 N
+    force[3] = -1.0 * np.array([np.cos(heading), np.sin(heading)])      # link 4 held back, 1 N
+    force[3] += 5.0 * np.array([-np.sin(heading), np.cos(heading)])     # and pushed sideways: not counted
+    contacts = Contacts(count=2, normal=np.zeros(n), tangential=np.zeros(n), force=force, point=np.zeros((n, 2)),
+                        obstacle=np.zeros(n, int))
+    ctx = _ctx(rng, n - 1)
+    ctx = JointContext(**{**ctx.__dict__, "contacts": contacts, "heading": heading})
+    along = [0.0, 3.0, 0.0, -1.0, 0.0]
+    for i in range(n - 1):
+        k = 2.0 * (1 + 0.5 * np.tanh((along[i] + along[i + 1]) / 2.0))
+        want = k * (ctx.q_ref[i] - ctx.q[i]) + 0.1 * (ctx.q_ref_dot[i] - ctx.q_dot[i])
+        assert law(ctx)[i] == pytest.approx(want, rel=1e-12)
+    k = law.stiffness(ctx)
+    assert k[0] > 2.0 and k[1] > 2.0 and k[2] < 2.0 and k[3] < 2.0
+    bare = JointContext(**{**ctx.__dict__, "contacts": None})
+    np.testing.assert_array_equal(law(bare), CompliantPD(k_p=2.0, k_d=0.1)(bare))
+    with pytest.raises(ParameterError, match="joint.gain"):
+        DirectionalCompliance(gain=1.0)
+
+
+@pytest.mark.slow
+def test_directional_compliance_sees_the_run_contacts():
+    """In a run among pegs the law gets the loop's contacts (the Python backend) and its stiffness moves."""
+    from snake_mj.controllers import DirectionalCompliance
+    from snake_mj.obstacles import Lattice, Obstacles
+
+    seen = []
+
+    @dataclass(frozen=True)
+    class Spy(DirectionalCompliance):
+        def __call__(self, ctx):
+            seen.append(self.stiffness(ctx))
+            return super().__call__(ctx)
+
+    params = SnakeParams(n_links=10, link_half_length=0.07, link_inertia=0.1 * 0.14 ** 2 / 12, c_t=1.0, c_n=10.0)
+    ob = Obstacles(lattices=[Lattice("hex", 0.25, 0.03, (-2.0, -2.0, 2.0, 2.0))])
+    from tests.test_contacts import clear_start
+
+    traj = simulate(params, GaitController(Serpenoid(), joint_law=Spy()), 1.0, clear_start(ob), obstacles=ob)
+    assert traj.controller_backend == "python" and traj.contact_count.max() > 0
+    k = np.array(seen)
+    assert k.min() < 2.0 < k.max()

@@ -20,9 +20,9 @@ while the CM moved less than 2 cm in them), and the contact statistics of ``snak
 contact_metrics``. Per cell: the success rate, the mean and median speed, the jam rate, the mean contact
 fraction and force.
 
-The controllers: ``pfl`` (the paper's joint law (29) through PFL (21): stiff), ``pd`` (the compliant
-servo of ``controllers.joint``). A contact-aware law of the literature is not among them yet (see
-``docs/obstacles.md``).
+The controllers: ``pfl`` (the paper's joint law (29) through PFL (21): stiff, in C), ``pd`` (the compliant
+servo of ``controllers.joint``, in C), ``directional`` (the contact-aware servo of ``controllers.joint``,
+in Python: it reads the contacts; its equations are this project's own after two abstracts, see there).
 """
 
 from __future__ import annotations
@@ -46,7 +46,8 @@ BODY_LENGTH = 2 * HALF_LENGTH * N_LINKS   # [m]
 SPACINGS = (0.25, 0.30, 0.40)             # hex lattice centre spacings [m]
 GROUNDS = {"isotropic": {"c_t": 1.0, "c_n": 1.0}, "anisotropic": {"c_t": 1.0, "c_n": 10.0}}
 FRICTIONS = (0.0, 0.3)                    # peg friction mu
-CONTROLLERS = {"pfl": {"law": "pfl"}, "pd": {"law": "pd", "k_p": 2.0, "k_d": 0.05}}
+CONTROLLERS = {"pfl": {"law": "pfl"}, "pd": {"law": "pd", "k_p": 2.0, "k_d": 0.05},
+               "directional": {"law": "directional", "k_p": 2.0, "k_d": 0.05, "gain": 0.8, "force_scale": 1.0}}
 SEEDS, DURATION, FIELD = 20, 10.0, 4.0    # starts per cell; run [s]; half side of the field [m]
 QUICK = {"spacings": (0.25,), "grounds": ("anisotropic",), "frictions": (0.0,), "seeds": 2, "duration": 2.0}
 
