@@ -32,7 +32,11 @@ def _parser() -> argparse.ArgumentParser:
 def _obstacles(args) -> int:
     from snake_mj.benchmark.obstacles import run_obstacles
 
+    from snake_mj.benchmark.obstacles import write_doc
+
     data = run_obstacles(args.out, quick=args.quick, workers=args.workers, seeds=args.seeds)
+    if args.doc:
+        write_doc(data, args.doc)
     if not args.quiet:
         for c in data["cells"]:
             print(f"hex {c['spacing']:g} m {c['ground']:11s} mu {c['mu']:g} {c['controller']:4s}: success "
