@@ -188,6 +188,11 @@ def simulate_batch(scenarios, duration: float | None = None, record_every: int =
     timestep = _common(scenarios, "timestep")
     control_period = _common(scenarios, "control_period")
     integrator = _common(scenarios, "integrator")
+    for k, s in enumerate(scenarios):
+        if getattr(s, "obstacles", None):
+            raise ParameterError(f"scenarios[{k}].obstacles", f"{len(s.obstacles)} obstacles", "none: the batch "
+                                 "does not take obstacles yet (run such scenarios with snake_mj.sweep.sweep or "
+                                 "Scenario.simulate)")
     for s in scenarios:
         if s.friction not in ("auto", "native"):
             raise ParameterError("friction", s.friction, "'auto' or 'native' in the batch (the native friction "

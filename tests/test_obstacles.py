@@ -300,3 +300,14 @@ def test_cli_obstacle_flags(tmp_path):
     assert json.loads(out.read_text())["scenario"]["obstacles"] == {"pegs": [[0, 0, 0.05]], "contact": {"mu": 0.3}}
     r = _cli("--duration", "0.2", "--obstacles.pegs", "[[-3, -2, 0.05]]", cwd=root)
     assert r.returncode == 2 and "flag --obstacles.pegs" in r.stderr and "overlap" in r.stderr
+
+
+def test_the_batch_refuses_obstacles_instead_of_ignoring_them():
+    from snake_mj import native
+    from snake_mj.batch import simulate_batch
+
+    if not native.available():
+        pytest.skip("the batch needs the native library")
+    sc = Scenario(duration=0.1, obstacles={"pegs": [[5.0, 5.0, 0.1]]})
+    with pytest.raises(ParameterError, match=r"scenarios\[1\].obstacles"):
+        simulate_batch([Scenario(duration=0.1), sc])
