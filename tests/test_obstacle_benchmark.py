@@ -86,3 +86,16 @@ def test_gait_shaped_start():
     assert st.heading == sc.initial_heading and np.array_equal(st.cm_velocity, [0.0, 0.0])
     with pytest.raises(Exception, match="initial_shape"):
         Scenario(initial_shape="coiled")
+
+
+def test_write_doc_replaces_only_the_results_block(tmp_path):
+    data = {"runs": 1, "seeds": 1, "duration": 10.0, "cells": [
+        {"spacing": 0.25, "ground": "isotropic", "mu": 0.0, "controller": "pd", "success_rate": 1.0,
+         "mean_speed": 0.17, "median_speed": 0.17, "max_speed": 0.17, "jam_rate": 0.0,
+         "mean_contact_fraction": 0.9, "mean_contact_force": 5.0}]}
+    doc = tmp_path / "o.md"
+    doc.write_text(f"before\n{bench.BEGIN}\nold\n{bench.END}\nafter\n")
+    bench.write_doc(data, doc)
+    text = doc.read_text()
+    assert text.startswith("before\n") and text.endswith(f"{bench.END}\nafter\n") and "old" not in text
+    assert "| 0.25 | isotropic | 0 | pd | 100% | 0.170 |" in text and "a reduced run" in text
