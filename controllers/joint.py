@@ -85,8 +85,9 @@ class JointLaw(Part):
 @register
 @dataclass(frozen=True)
 class PFLJointLaw(JointLaw):
-    """The paper's joint law (29) through partial feedback linearization (21); gains from the controller's
-    ``JointGains`` (k_p [1/s^2], k_d [1/s])."""
+    """The paper's joint law (29) through partial feedback linearization (21) (the default).
+
+    Its gains are the controller's ``JointGains`` (k_p [1/s^2], k_d [1/s]; the scenario's top-level keys)."""
 
     name = "pfl"
     c_kernel = "pfl"
@@ -117,8 +118,10 @@ class CompliantPD(JointLaw):
 @register
 @dataclass(frozen=True)
 class DirectionalCompliance(JointLaw):
-    """The contact-aware servo of the module docstring (no C kernel: it reads the contacts, which the C
-    stack does not have; a controller with it runs in Python)."""
+    """Contact-aware servo: stiff where a peg pushes the body on, compliant where one holds it back.
+
+    The equations are in the module docstring (this project's own). No C kernel: it reads the contacts,
+    which the C stack does not have; a controller with it runs in Python."""
 
     name = "directional"
     k_p: float = param(2.0, "N m/rad", "joint stiffness without contacts", gt=0.0)

@@ -199,9 +199,9 @@ def _obstacle_flags(p: argparse.ArgumentParser) -> None:
 
 def _parts_help() -> str:
     """The registry, as the epilog of --help (and --list-parts)."""
-    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, or [path] name =, "
-             "[heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
-    for kind in ("path", "guidance", "heading", "gait"):
+    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, --joint-law, or [path] "
+             "name =, [heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         lines.append(f"  {kind}:")
         for name, cls in registered(kind).items():
             kernel = "C kernel" if cls.__dict__.get("c_kernel") else "Python"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from snake_mj.benchmark import obstacles as bench
-from snake_mj.obstacles import Obstacles, capsules_overlap
+from snake_mj.obstacles import capsules_overlap
 from snake_mj.scenario import Scenario
 from snake_mj.trajectory import SampleTable, Trajectory
 
