@@ -58,7 +58,7 @@ RUN_STATUS = "run/status"                       # static TextDocument (Markdown)
 RUN_LOG = "run/log"                             # TextLog on sim_time: start, warnings, the end or the stop
 
 #: length of a contact force arrow per newton [m/N]
-CONTACT_SCALE = 0.02
+CONTACT_SCALE = 0.05
 
 #: signal -> the signal on whose branch it is drawn: reference + wrap(angle - reference)
 SAME_BRANCH = {"theta_d": "heading"}
