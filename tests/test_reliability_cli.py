@@ -304,7 +304,9 @@ def test_a_disk_filling_up_mid_run(tiny_disk, tmp_path, leave):
     file sink fails, and then either reports it when closed or never answers again (given up after
     SNAKE_MJ_CLOSE_TIMEOUT_S; both seen), and ``snake_mj.rrd.repair`` recovers what reached the file."""
     out, summary = tiny_disk / "r.rrd", tmp_path / "s.json"
-    p = _start(["--duration", "2000", "--record-rate", "10", "--save", str(out), "--summary-json", str(summary),
+    # 1000 s: a run whose recording is estimated to fit the 16 MiB disk at the start (the rows of 63
+    # numbers at N = 4 since the contact signals: 2000 s no longer passes the start's check)
+    p = _start(["--duration", "1000", "--record-rate", "10", "--save", str(out), "--summary-json", str(summary),
                 "--quiet"], tmp_path, env=_env(SNAKE_MJ_CLOSE_TIMEOUT_S="3"))
     with _reaped([p]):
         _wait_for_data(out, 300_000, p)
@@ -316,7 +318,7 @@ def test_a_disk_filling_up_mid_run(tiny_disk, tmp_path, leave):
     assert ours and all(": error: " in line for line in ours)
     assert "its disk has" in ours[0]
     s = json.loads(summary.read_text())
-    assert s["status"] == "write_failed" and s["exit_status"] == 1 and 0 < s["simulated_time"] < 2000
+    assert s["status"] == "write_failed" and s["exit_status"] == 1 and 0 < s["simulated_time"] < 1000
     (tiny_disk / "filler").unlink()
     if leave:
         assert rrd.verify(out)

@@ -37,7 +37,10 @@ __all__ = ["RESULT_COLUMNS", "SUMMARY_TYPES", "OutputDir", "read_runs", "runs_sc
 SUMMARY_TYPES = {"status": pa.string(), "message": pa.string(), "details": pa.string(),
                  "duration_requested": pa.float64(), "simulated_time": pa.float64(),
                  "wall_time": pa.float64(), "real_time_factor": pa.float64(),
-                 "controller_backend": pa.string(), "final_cm": pa.list_(pa.float64())}
+                 "controller_backend": pa.string(), "final_cm": pa.list_(pa.float64()),
+                 # snake_mj.metrics.contact_metrics (zero without obstacles)
+                 "contact_fraction": pa.float64(), "max_contacts": pa.int64(), "touched_obstacles": pa.int64(),
+                 "mean_contact_force": pa.float64(), "max_contact_force": pa.float64()}
 #: the results table's columns that are not axes
 RESULT_COLUMNS = frozenset({"run_index", "run_id", "worker", *SUMMARY_TYPES, *METRIC_KEYS})
 _AXIS_TYPES = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
