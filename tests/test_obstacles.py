@@ -145,7 +145,8 @@ def test_no_obstacles_leaves_the_model_exactly_as_today():
 @pytest.mark.parametrize("friction, backend", [("auto", "auto"), ("stage", "python")])
 def test_a_run_without_obstacles_is_bit_for_bit_the_same(friction, backend):
     """``Obstacles()`` is no obstacles at all. (Measured once against the merge base: the sha256 of the
-    sample table of ``Scenario(duration=5).simulate()`` is the same on main and here, both backends.)"""
+    sample table of ``Scenario(duration=5).simulate()``, in main's columns, is the same on main and here,
+    both backends; the contact columns are zero, ``tests/test_contacts.py``.)"""
     from snake_mj import simulate
 
     sc = Scenario(duration=0.5, friction=friction)
