@@ -198,8 +198,9 @@ class SimulationBatch:
         self.timestep = _common(scenarios, "timestep")
         self.control_period = _common(scenarios, "control_period")
         self.integrator = _common(scenarios, "integrator")
-        for s in scenarios:
+        for k, s in enumerate(scenarios):
             _check_friction(s)
+            _check_obstacles(s, f"scenarios[{k}].obstacles")
         self.nthread = check_int("nthread", nthread, 0)
         self.substeps = check_period(self.control_period, self.timestep, "control_period", "timestep")
         self.n_snakes = len(scenarios)
@@ -321,6 +322,7 @@ class SimulationBatch:
                     raise ParameterError(name, getattr(scenario, name), f"the batch's {name} "
                                          f"({getattr(self, name)})")
             _check_friction(scenario)
+            _check_obstacles(scenario, "scenario.obstacles")
             p = scenario.params()
             state = state if state is not None else scenario.initial_state()
             params_match_state(p, state)
@@ -547,6 +549,13 @@ class SimulationBatch:
         self.close()
 
 
+def _check_obstacles(s, name: str) -> None:
+    """ParameterError for a scenario with obstacles: the batch builds its models without them."""
+    if getattr(s, "obstacles", None):
+        raise ParameterError(name, f"{len(s.obstacles)} obstacles", "none: the batch does not take "
+                             "obstacles yet (run such scenarios with snake_mj.sweep.sweep or Scenario.simulate)")
+
+
 def _check_friction(s) -> None:
     if s.friction not in ("auto", "native"):
         raise ParameterError("friction", s.friction, "'auto' or 'native' in the batch (the native friction "
@@ -583,8 +592,9 @@ def simulate_batch(scenarios, duration: float | None = None, record_every: int =
     control_period = _common(scenarios, "control_period")
     _common(scenarios, "timestep")
     _common(scenarios, "integrator")
-    for s in scenarios:
+    for k, s in enumerate(scenarios):
         _check_friction(s)
+        _check_obstacles(s, f"scenarios[{k}].obstacles")
     if duration is None:
         duration = _common(scenarios, "duration")
     duration = check_positive("duration", duration)

@@ -150,6 +150,8 @@ class Snapshot:
             memories of the parts called back in Python; None without a C form.
         status, message, details, finished: the run's status at that instant.
         samples: the samples kept so far, (rows, width) (None: ``snapshot(samples=False)``).
+        contacts: the contact signals of the last completed step (what ``state.contacts`` and the next
+            sample hold; zeros without obstacles).
 
     The friction (eqs. 10-16) has no memory of its own: it is a function of the state.
     """
@@ -168,3 +170,4 @@ class Snapshot:
     details: dict
     finished: bool
     samples: np.ndarray | None
+    contacts: np.ndarray | None = None

@@ -21,7 +21,10 @@ Each limit is a module constant, checked where the value enters (``SnakeParams``
 Bounds of the commands' plans and inputs (checked before any work starts, ``--dry-run`` included):
 
 * ``WAYPOINTS_MAX`` = 10000 points of a waypoint path (its pieces are searched per step).
-* ``OBSTACLES_MAX`` = 1000 obstacles in one scenario (for the obstacle scenarios).
+* ``OBSTACLES_MAX`` = 20000 obstacles in one layout (``snake_mj.obstacles``): each is a geom of the
+  world body; MuJoCo's broadphase keeps the cost of the ones far from the snake low, but compiling and
+  drawing the model still grow with their number. Counted (a lattice's bound, a random field's count)
+  before any peg is placed.
 * ``SWEEP_RUNS_MAX`` = 100000 runs in one sweep plan, counted from the spec's axes before any run's
   scenario is built (each run's scenario is then checked before anything runs: measured 0.5 ms a run,
   10^4 runs planned in 7 s, so 10^5 in about a minute); and the plan's memory (``PLAN_BYTES_PER_RUN`` a
@@ -44,12 +47,12 @@ __all__ = ["AVAILABLE_FRACTION", "CONTROL_PERIOD_MAX", "N_LINKS_MAX", "OBSTACLES
            "row_bytes", "sample_memory_limit"]
 
 N_LINKS_MAX = 200
+OBSTACLES_MAX = 20000
 TIMESTEP_MIN = 1e-6      # [s]
 TIMESTEP_MAX = 1.0       # [s]
 CONTROL_PERIOD_MAX = 10.0  # [s]
 STEPS_MAX = 10**10
 WAYPOINTS_MAX = 10_000
-OBSTACLES_MAX = 1_000
 SWEEP_RUNS_MAX = 100_000
 PLAN_BYTES_PER_RUN = 2 * 2**10   # [B] measured: < 1 KiB a run (10^4 runs of 4 axes: +1 MiB resident)
 WORKERS_PER_CORE_MAX = 4

@@ -40,7 +40,7 @@ import numpy as np
 
 from snake_mj.controllers.parts import load_plugins, parameters, registered
 from snake_mj import command, limits
-from snake_mj.metrics import run_metrics
+from snake_mj.metrics import contact_metrics, run_metrics
 from snake_mj.params import ParameterError
 from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Layer, Scenario
@@ -71,14 +71,15 @@ _RECORDING_PER_ROW, _RECORDING_STATIC = 1.5, 512 * 2**10
 # flag -> scenario key (flags override the config file); --KIND.PARAM flags map to "KIND.PARAM"
 _FLAG_KEYS = {
     "path": "path", "heading_law": "heading", "guidance": "guidance", "gamma_law": "guidance",
-    "gait": "gait", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
+    "gait": "gait", "joint_law": "joint", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
     "control_period": "control_period", "c_t": "c_t", "c_n": "c_n", "mu_t": "mu_t", "mu_n": "mu_n",
     "lookahead": "lookahead", "gamma_rate": "gamma_rate", "integrator": "integrator", "friction": "friction",
     "incline": "incline", "incline_direction": "incline_direction", "friction_mismatch": "friction_mismatch",
     "torque_limit": "torque_limit",
     "regularize": "regularize",
 }
-_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait"}
+_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait",
+               "joint": "--joint-law"}
 
 
 _Parser = command.ArgumentParser   # exit status 2 with a one-line message, no traceback
@@ -111,11 +112,14 @@ def _parser() -> argparse.ArgumentParser:
                        help=f"heading law: {_names('heading')} (default: pd, converges; paper: eqs. (32), (34), "
                             "(40) as written)")
     parts.add_argument("--gait", metavar="NAME", help=f"gait: {_names('gait')} (default: serpenoid)")
+    parts.add_argument("--joint-law", metavar="NAME",
+                       help=f"joint law: {_names('joint')} (default: pfl, eqs. (29) with PFL (21); pd: a compliant "
+                            "servo)")
     parts.add_argument("--regularize", action="store_true", default=None,
                        help="paper law: floor |sum beta| and clip phi0 instead of stopping (not the paper's law)")
     parts.add_argument("--lookahead", type=float, help="look-ahead distance Delta [m] (--guidance.distance)")
     parts.add_argument("--gamma-rate", type=float, help="d gamma/dt for --guidance rate (--guidance.rate)")
-    for kind in ("path", "guidance", "heading", "gait"):
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         seen = {}
         for name, cls in registered(kind).items():
             for spec in parameters(cls):
@@ -125,6 +129,7 @@ def _parser() -> argparse.ArgumentParser:
             laws = ", ".join(n for n, _ in owners)
             parts.add_argument(f"--{kind}.{param_name}", dest=f"part:{kind}.{param_name}", metavar="V",
                                type=_value, help=f"[{spec.info.unit}] {spec.info.doc} ({laws})")
+    _obstacle_flags(p)
     p.add_argument("--duration", type=float, help="simulated time [s] (default 200)")
     p.add_argument("--n-links", type=int, help="number of links N (default 4)")
     p.add_argument("--timestep", type=float, help="physics timestep [s] (default 0.001)")
@@ -164,11 +169,33 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+#: the --obstacles.KEY flags: key of the scenario's [obstacles] table -> help (values in TOML syntax)
+_OBSTACLE_FLAGS = {
+    "pegs": "pegs [[x, y, r], ...] [m] (snake_mj.obstacles)",
+    "walls": "walls [[x0, y0, x1, y1, thickness], ...] [m]",
+    "channels": "channels [[x0, y0, x1, y1, width, thickness], ...] [m]",
+    "lattices": 'lattice fields, e.g. {kind = "hex", spacing = 0.25, radius = 0.02, area = [-2, -2, 2, 2]}',
+    "random": "random fields, e.g. {density = 10, radius = 0.02, seed = 1, min_gap = 0.05, area = [...]}",
+    "contact.mu": "friction coefficient links-obstacles (0: frictionless, the default)",
+    "contact.condim": "MuJoCo condim when mu > 0: 1 or 3 (default 3)",
+    "contact.solref": "MuJoCo solref [timeconst, dampratio] (default [0.005, 1])",
+    "contact.solimp": "MuJoCo solimp [dmin, dmax, width, midpoint, power]",
+    "contact.margin": "contact margin [m] (default 0)",
+    "self_collision": "links also collide with each other (true/false)",
+}
+
+
+def _obstacle_flags(p: argparse.ArgumentParser) -> None:
+    group = p.add_argument_group("obstacles (the scenario's [obstacles] table; values in TOML syntax)")
+    for key, text in _OBSTACLE_FLAGS.items():
+        group.add_argument(f"--obstacles.{key}", dest=f"part:obstacles.{key}", metavar="V", type=_value, help=text)
+
+
 def _parts_help() -> str:
     """The registry, as the epilog of --help (and --list-parts)."""
-    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, or [path] name =, "
-             "[heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
-    for kind in ("path", "guidance", "heading", "gait"):
+    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, --joint-law, or [path] "
+             "name =, [heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         lines.append(f"  {kind}:")
         for name, cls in registered(kind).items():
             kernel = "C kernel" if cls.__dict__.get("c_kernel") else "Python"
@@ -251,6 +278,7 @@ def summarize(traj, duration: float, path=None) -> dict:
         "real_time_factor": sim_time / traj.wall_time if traj.wall_time > 0 else None,
         "controller_backend": traj.controller_backend,
         **run_metrics(traj, path),
+        **contact_metrics(traj),
         "final_cm": traj.cm[-1].tolist() if n else None,
     }
 

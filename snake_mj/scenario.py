@@ -6,8 +6,10 @@ k_d = 200, the slope path kappa_1 = -1, kappa_2 = 2, an initial CM error (p~_x, 
 p_d(0), control at 1 kHz. The snake starts straight and at rest with heading 0 (the paper does not state
 its initial shape).
 
-A scenario nests the controller's four parts (``controllers.parts``): ``path``, ``guidance``, ``heading``
-and ``gait``, each a registered part with its parameters. The default heading law is ``"pd"``
+A scenario nests the controller's five parts (``controllers.parts``): ``path``, ``guidance``,
+``heading``, ``gait`` and ``joint`` (the joint law: ``"pfl"``, the paper's (29) with PFL (21), whose
+gains are the top-level ``k_p``, ``k_d``; or ``"pd"``, a compliant servo with its own gains), each a
+registered part with its parameters. The default heading law is ``"pd"``
 (``SaturatedHeadingPD``), because the paper's law as written stops at its first singularity (see the
 README); ``heading = "paper"`` selects it. Any registered part, a plugin's included, is selected the same
 way, by name, with its parameters.
@@ -18,7 +20,8 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   the disturbances (``incline`` and ``incline_direction`` in degrees, ``friction_mismatch``,
   ``torque_limit``) change the plant only: ``params()`` is the plant, ``controller_params()`` the
   controller's model of it (the nominal robot on flat ground);
-* a part by name: ``heading = "paper"``, or a table ``[heading] law = "paper"`` (``name`` works too, and
+* a part by name: ``heading = "paper"``, or a table ``[heading] law = "paper"`` (``[joint] law = "pd"``;
+  ``name`` works too, and
   is what paths and gaits use: ``[path] name = "circle"``) with its parameters beside it;
 * a part's parameter as a dotted key: ``"heading.k_p" = 0.8`` (the parameters of the selected part; a
   new selection starts from the new part's defaults);
@@ -28,7 +31,13 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   ``sum_beta_min``, ``regularize``. Each names a parameter of one stock part (``ALIASES``); given for
   another selected part it is ignored with a warning. Read as attributes they give the value of the
   part they belong to: the selected one's if it is that part, else that part's default;
-* ``plugins = ["module", ...]``: modules to import first (they register parts).
+* ``plugins = ["module", ...]``: modules to import first (they register parts);
+* ``obstacles``: the pegs, fields, walls and channels of ``snake_mj.obstacles`` (none by default), as a
+  table (TOML ``[obstacles] pegs = [[x, y, r], ...]``, ``walls = [[x0, y0, x1, y1, thickness], ...]``,
+  ``[[obstacles.lattices]] kind = "hex"  spacing = 0.25 ...``, ``[obstacles.contact] mu = 0.3``), an
+  ``Obstacles``, or dotted keys (``"obstacles.pegs"``, ``"obstacles.contact.mu"``; the CLI's
+  ``--obstacles.pegs`` ...) that change one entry of the table the earlier layers built. A layout that
+  overlaps the initial body is refused. ``to_dict`` has the key only when there are obstacles.
 
 Several sources (defaults, a config file, command-line flags) are merged first and validated once
 (``Scenario.from_layers``); an error names the source of the value it is about.
@@ -47,10 +56,12 @@ import numpy as np
 from snake_mj.controllers.gait import Gait, JointGains, Serpenoid
 from snake_mj.controllers.guidance import Guidance, Lookahead
 from snake_mj.controllers.heading import HeadingLaw, SaturatedHeadingPD
+from snake_mj.controllers.joint import JointLaw, PFLJointLaw
 from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
 from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.controllers.paths import Path, Slope
 from snake_mj import limits
+from snake_mj.obstacles import Obstacles, check_start
 from snake_mj.params import ParameterError, SnakeParams, check_finite, check_positive
 from snake_mj.sim import FRICTION_MODES, check_period
 from snake_mj.state import SnakeState
@@ -58,14 +69,17 @@ from snake_mj.state import SnakeState
 __all__ = ["ALIASES", "INTEGRATORS", "Layer", "PART_FIELDS", "Scenario"]
 
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
+#: the initial body shapes (``Scenario.initial_shape``)
+INITIAL_SHAPES = ("straight", "gait")
 #: the fields that hold parts, and the base class of each
-PART_FIELDS = {"path": Path, "guidance": Guidance, "heading": HeadingLaw, "gait": Gait}
+PART_FIELDS = {"path": Path, "guidance": Guidance, "heading": HeadingLaw, "gait": Gait, "joint": JointLaw}
 #: the keys that select a part inside its table
 _SELECTORS = ("law", "name")
 
 #: earlier flat key -> (kind, parameter or None for the selection, the part it belongs to)
 ALIASES: dict[str, tuple[str, str | None, str | None]] = {
     "heading_law": ("heading", None, None),
+    "joint_law": ("joint", None, None),
     "gamma_law": ("guidance", None, None),
     "kappa_1": ("path", "kappa_1", "slope"),
     "kappa_2": ("path", "kappa_2", "slope"),
@@ -109,10 +123,12 @@ class Scenario:
     guidance: Guidance = field(default_factory=Lookahead)
     heading: HeadingLaw = field(default_factory=SaturatedHeadingPD)
     gait: Gait = field(default_factory=Serpenoid)
+    joint: JointLaw = field(default_factory=PFLJointLaw)   # the joint law: "pfl" (eqs. 29, 21) or "pd"
     # initial condition (Sec. 8)
     initial_error_x: float = 3.0     # p~_x(0) = p_xd(0) - p_x(0) [m]
     initial_error_y: float = 2.0     # p~_y(0) [m]
     initial_heading: float = 0.0     # theta_bar(0) [rad]
+    initial_shape: str = "straight"  # "straight" (at rest) or "gait": q(0) = S(0), q'(0) = S'(0) (eq. 28)
     # robot (Sec. 2, 8)
     n_links: int = 4
     link_mass: float = 0.1           # [kg]
@@ -137,6 +153,8 @@ class Scenario:
     integrator: str = "rk4"
     friction: str = "auto"           # "auto", "native", "stage", "held", "actuators" (snake_mj.sim)
     plugins: tuple = ()              # modules imported first (they register parts)
+    # the plant's surroundings (not in the paper): pegs, walls (snake_mj.obstacles); none by default
+    obstacles: Obstacles = field(default_factory=Obstacles)
 
     def __init__(self, **values):
         """Keywords: the fields, a part by name (``heading="paper"``) or dotted parameters
@@ -159,7 +177,7 @@ class Scenario:
                           "cannot propel itself forward (eqs. 10-13)", UserWarning, stacklevel=4)
 
     def __post_init__(self) -> None:
-        choices = {"friction": FRICTION_MODES, "integrator": INTEGRATORS}
+        choices = {"friction": FRICTION_MODES, "integrator": INTEGRATORS, "initial_shape": INITIAL_SHAPES}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise ParameterError(name, getattr(self, name), f"one of {', '.join(allowed)}")
@@ -188,6 +206,8 @@ class Scenario:
                                  "friction is on (the actuators are viscous only)", related=("mu_t", "mu_n"))
         self.params()  # validates the robot
         self.joint_gains()
+        if self.obstacles:
+            check_start(self.params(), self.initial_state(), self.obstacles)
 
     # -- construction --------------------------------------------------------------------------------
     def params(self) -> SnakeParams:
@@ -224,7 +244,7 @@ class Scenario:
         """The controller, with the nominal model ``controller_params()`` where the plant differs from it."""
         nominal = self.controller_params()
         return PathFollowingController(self.path, self.heading, gait=self.gait, joint_gains=self.joint_gains(),
-                                       guidance=self.guidance,
+                                       guidance=self.guidance, joint_law=self.joint,
                                        robot=nominal if nominal != self.params() else None)
 
     def path_polyline(self, n: int = 2000) -> np.ndarray:
@@ -237,9 +257,15 @@ class Scenario:
                              self.duration, n)
 
     def initial_state(self) -> SnakeState:
-        """Straight and at rest, with p(0) = p_d(0) - (p~_x(0), p~_y(0))."""
+        """p(0) = p_d(0) - (p~_x(0), p~_y(0)), heading ``initial_heading``; straight and at rest, or with
+        ``initial_shape = "gait"`` in the gait's shape and moving with it: q(0) = S(0), q'(0) = S'(0)
+        (eq. 28 without the offset; the CM and the heading at rest)."""
         start = np.asarray(self.path.point(0.0), float)
         cm = start - np.array([self.initial_error_x, self.initial_error_y])
+        if self.initial_shape == "gait":
+            S, S_dot, _ = self.gait(0.0, self.n_links - 1)
+            return SnakeState(cm=cm, heading=self.initial_heading, joint_angles=np.asarray(S, float),
+                              joint_rates=np.asarray(S_dot, float))
         return SnakeState.straight(self.n_links, cm=cm, heading=self.initial_heading)
 
     def simulation(self, **kwargs):
@@ -278,7 +304,8 @@ class Scenario:
 
         return simulate(self.params(), self.make_controller(), self.duration, self.initial_state(),
                         self.timestep, control_period=self.control_period,
-                        integrator=self.integrator, friction=self.friction, **kwargs)
+                        integrator=self.integrator, friction=self.friction,
+                        obstacles=self.obstacles if self.obstacles else None, **kwargs)
 
     # -- I/O -------------------------------------------------------------------------------------------
     def replace(self, **changes) -> Scenario:
@@ -291,10 +318,13 @@ class Scenario:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in PART_FIELDS:
-                key = "law" if f.name in ("heading", "guidance") else "name"
+                key = "law" if f.name in ("heading", "guidance", "joint") else "name"
                 out[f.name] = {key: value.name, **value.values()}
             elif f.name == "plugins":
                 out[f.name] = list(value)
+            elif f.name == "obstacles":
+                if value:
+                    out[f.name] = value.to_dict()
             else:
                 out[f.name] = value
         return out
@@ -308,6 +338,9 @@ class Scenario:
                 out[key] = getattr(self, key).name
                 for name, v in getattr(self, key).values().items():
                     out[f"{key}.{name}"] = v
+            elif key == "obstacles":
+                for name, v in value.items():
+                    out[f"obstacles.{name}"] = v
             else:
                 out[key] = value
         return out
@@ -371,6 +404,8 @@ def _located(exc: ParameterError, origins: dict) -> ParameterError:
     def where(name):
         if name in origins:
             return origins[name]
+        if name.startswith("obstacles.") and "obstacles" in origins:  # a field inside the table
+            return origins["obstacles"]
         return "the default" if name in _TOP or name.partition(".")[0] in PART_FIELDS else None
 
     own = where(exc.name)
@@ -408,6 +443,8 @@ def _coerce(name: str, value):
         if not isinstance(value, str):
             raise ParameterError(name, value, "a string")
         return value
+    if kind == "Obstacles":
+        return Obstacles.from_dict(value)
     if kind == "tuple":  # plugins
         if isinstance(value, str) or not all(isinstance(v, str) for v in value):
             raise ParameterError(name, value, "a list of module names")
@@ -442,6 +479,8 @@ def _entries(layer: Layer):
                 selections.append((key, None, value, None, where))
             else:
                 selections.append((key, None, value, None, where))
+        elif key == "obstacles" or key.startswith("obstacles."):
+            rest.append((key, None, value, None, where))
         elif "." in key:
             kind, _, sub = key.partition(".")
             if kind not in PART_FIELDS:
@@ -460,6 +499,29 @@ def _entries(layer: Layer):
     return selections + rest
 
 
+def _merge_obstacles(table: dict | None, key: str, value, where: str) -> dict:
+    """The [obstacles] table after ``key`` = ``value`` ("obstacles": the whole table; "obstacles.a" or
+    "obstacles.a.b": one entry of it)."""
+    if key == "obstacles":
+        if isinstance(value, Obstacles):
+            return value.to_dict()
+        if not isinstance(value, dict):
+            raise ParameterError("obstacles", value, f"a table of obstacles ({where})")
+        return dict(value)
+    out = dict(table or {})
+    path = key.split(".")[1:]
+    if len(path) == 1:
+        out[path[0]] = value
+    elif len(path) == 2:
+        sub = out.get(path[0], {})
+        if not isinstance(sub, dict):
+            raise ParameterError(".".join(["obstacles"] + path[:1]), sub, f"a table ({where})")
+        out[path[0]] = {**sub, path[1]: value}
+    else:
+        raise ParameterError(key, value, f"obstacles.<key> or obstacles.<table>.<key> ({where})")
+    return out
+
+
 def _known() -> list[str]:
     return sorted(list(_TOP) + list(PART_FIELDS) + list(ALIASES) + [f"{k}.<parameter>" for k in PART_FIELDS])
 
@@ -476,6 +538,7 @@ def _resolve(layers: list[Layer]) -> dict:
                  for kind, part in ((k, _DEFAULTS[k]) for k in PART_FIELDS)}
     params: dict[str, list] = {kind: [] for kind in PART_FIELDS}
     top: dict[str, tuple[Any, str]] = {}
+    obstacles: dict | None = None   # the [obstacles] table, merged over the layers
     for i, layer in enumerate(layers):
         for kind, parameter, value, owner, where in _entries(layer):
             if kind in PART_FIELDS and parameter is None:
@@ -488,6 +551,9 @@ def _resolve(layers: list[Layer]) -> dict:
             elif kind in PART_FIELDS:
                 target = owner if owner is not None else selection[kind][0]
                 params[kind].append((target, parameter, value, i, where, owner is not None))
+            elif kind == "obstacles" or kind.startswith("obstacles."):
+                obstacles = _merge_obstacles(obstacles, kind, value, where)
+                top["obstacles"] = (obstacles, where)
             else:
                 top[kind] = (value, where)
     out: dict[str, Any] = {}

@@ -37,7 +37,9 @@ A controller is any callable ``(t, state) -> torques`` of shape (N-1,) in the pa
 (positive tau_i drives q_i positive). ``state`` is an ``Observation``: a ``SnakeState`` (its arrays are
 read-only) that can also answer ``state.dynamics()`` (mass matrix, bias and friction forces; see
 ``snake_mj.plant.Dynamics``). If the controller has ``reset(control_period)`` it is called first; if it
-has ``last`` (a ``controllers.ControlInfo``) after a call, its internal signals are recorded.
+has ``last`` (a ``controllers.ControlInfo``) after a call, its internal signals are recorded. Among
+obstacles (``obstacles=``) ``state.contacts`` holds the contacts of the last completed step
+(``snake_mj.contacts``: one physics step old; none at t = 0), and the contact signals are recorded.
 
 ``controller_backend=`` chooses how a ``controllers.PathFollowingController`` (or ``GaitController``) is
 evaluated (``snake_mj.ccontrol``):
@@ -104,6 +106,8 @@ class Observation(SnakeState):
     """The state handed to a controller; ``dynamics()`` asks the plant for M, h and tau_f (eq. 9)."""
 
     plant: Plant | None = field(default=None, repr=False)
+    #: the contacts of the last completed step (``snake_mj.contacts.Contacts``); None without obstacles
+    contacts: object = field(default=None, repr=False)
 
     def dynamics(self, nominal: SnakeParams | None = None) -> Dynamics:
         """M, h, tau_f at this state (``snake_mj.Plant.dynamics``; ``nominal``: a controller's own
@@ -113,13 +117,13 @@ class Observation(SnakeState):
         return self.plant.dynamics(nominal)
 
     @classmethod
-    def _trusted(cls, plant: Plant, cm, heading, q, cm_velocity, heading_rate, q_dot) -> Observation:
+    def _trusted(cls, plant: Plant, cm, heading, q, cm_velocity, heading_rate, q_dot, contacts=None) -> Observation:
         """Build without validation (the simulation loop's values are fresh, checked arrays), read-only."""
         for a in (cm, q, cm_velocity, q_dot):
             a.setflags(write=False)
         obs = object.__new__(cls)
         obs.__dict__.update(cm=cm, heading=heading, joint_angles=q, cm_velocity=cm_velocity,
-                            heading_rate=heading_rate, joint_rates=q_dot, plant=plant)
+                            heading_rate=heading_rate, joint_rates=q_dot, plant=plant, contacts=contacts)
         return obs
 
 
@@ -226,6 +230,24 @@ class _Exclusive:
         self.lock.release()
 
 
+def _check_obstacles(model: mujoco.MjModel, obstacles) -> None:
+    """ParameterError unless a prebuilt ``model`` has exactly the obstacles ``obstacles`` (or none)."""
+    from snake_mj.model import obstacle_name
+
+    have = sum(1 for g in range(model.ngeom) if model.geom(g).name.startswith("obstacle_"))
+    want = len(obstacles) if obstacles is not None else 0
+    contacts = not (model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT))
+    if have != want or contacts != (want > 0):
+        raise ParameterError("model", f"{have} obstacle geoms, contacts {'on' if contacts else 'off'}",
+                             f"a model built with these {want} obstacles (snake_mj.build_model(obstacles=))")
+    if want:
+        caps = obstacles.capsules
+        for k in (1, want):
+            if model.geom(obstacle_name(k)).size[0] != caps[k - 1, 4]:
+                raise ParameterError("model", f"obstacle {k} of radius {model.geom(obstacle_name(k)).size[0]:g}",
+                                     "a model built with these obstacles")
+
+
 class Simulation:
     """The one simulation loop, kept alive between calls; see the module docstring.
 
@@ -246,12 +268,21 @@ class Simulation:
         model: optional prebuilt model; ParameterError unless it is the one ``build_model`` makes for
             ``params``, ``timestep``, ``integrator`` and ``friction``.
         initial: the state at t = 0 (default: straight, at rest, CM at the origin, heading 0).
+        obstacles: optional ``snake_mj.obstacles.Obstacles`` (pegs, walls) the links touch; a layout
+            that overlaps the initial body (or the one given to ``reset``) is a ParameterError before
+            any step. None or ``Obstacles()``: the model without contacts, exactly as without it.
     """
 
     def __init__(self, params: SnakeParams, controller, *, timestep: float = 1e-3,
                  control_period: float | None = None, integrator: str = "rk4", friction: str = "auto",
                  controller_backend: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-                 model: mujoco.MjModel | None = None, initial: SnakeState | None = None):
+                 model: mujoco.MjModel | None = None, initial: SnakeState | None = None, obstacles=None):
+        if obstacles is not None:
+            from snake_mj.obstacles import Obstacles
+
+            if not isinstance(obstacles, Obstacles):
+                raise TypeError(f"obstacles must be snake_mj.obstacles.Obstacles, got {type(obstacles).__name__}")
+        self.obstacles = obstacles if obstacles else None
         if not isinstance(params, SnakeParams):
             raise TypeError(f"params must be SnakeParams, got {type(params).__name__}")
         if not callable(controller):
@@ -270,14 +301,20 @@ class Simulation:
             raise ParameterError("friction", friction, "'native', 'stage' or 'held' when Coulomb friction is on")
         if model is None:
             model = build_model(params, timestep=self.timestep, integrator=integrator,
-                                friction_actuators=self.friction == "actuators")
+                                friction_actuators=self.friction == "actuators", obstacles=self.obstacles)
         else:
             _check_model(model, params, self.timestep, integrator, self.friction)
+            _check_obstacles(model, self.obstacles)
         self.recorder = recorder
         self.progress = progress
         self.plant = Plant(params, model)
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # let divergence show
         self._backend_name = controller_backend
+        from snake_mj.contacts import ContactReader, contact_block
+
+        self._contact_cols = contact_block(params.n_links)
+        self._contact_row = np.zeros(self._contact_cols[1] - self._contact_cols[0])
+        self._contacts = ContactReader(model, self.plant.idx) if self.obstacles is not None else None
         self._fast = _c_form(controller_backend, controller, self.plant, self.friction)
         self._lock = threading.Lock()
         self.reset(initial)
@@ -349,6 +386,10 @@ class Simulation:
         with self._exclusive("reset"):
             state = state if state is not None else SnakeState.straight(self.params.n_links)
             params_match_state(self.params, state)
+            if self.obstacles is not None:
+                from snake_mj.obstacles import check_start
+
+                check_start(self.params, state, self.obstacles)
             k0 = self._start_instant(t0, phase)
             m, d = self.plant.model, self.plant.data
             mujoco.mj_resetData(m, d)
@@ -362,6 +403,7 @@ class Simulation:
             if self._fast is not None:
                 self._fast.reset(self.control_period)
             self._k = k0
+            self._contact_row[:] = 0.0   # no step completed yet
             self._table = SampleTable(self.params.n_links)
             self._approved_rows = 0
             self._recorded = 0
@@ -374,7 +416,7 @@ class Simulation:
         return start_instant(self.controller, self.control_period, t0, phase)
 
     def set_part(self, kind: str, part) -> None:
-        """Replace the controller's part of ``kind`` ("path", "guidance", "heading", "gait") between
+        """Replace the controller's part of ``kind`` ("path", "guidance", "heading", "gait", "joint") between
         ``advance`` calls; it takes effect from the current control instant. The part's memory (a filter,
         an integrator) is kept if it is of the same class, else it starts afresh. The C form keeps running:
         where the new part runs as the same kernel (or is called back in Python as the old one was) its
@@ -477,7 +519,8 @@ class Simulation:
                         controller_memory=_controller_memory(self.controller),
                         c_memory=self._fast.memory_state() if self._fast is not None else None,
                         status=self._status, message=self._message, details=copy.deepcopy(self._details),
-                        finished=self._finished, samples=self._table.array() if samples else None)
+                        finished=self._finished, samples=self._table.array() if samples else None,
+                        contacts=self._contact_row.copy())
 
     def restore(self, snapshot: Snapshot) -> None:
         """Continue from ``snapshot`` (of this simulation, or of one with the same setup): the state, the
@@ -508,6 +551,8 @@ class Simulation:
             if self._fast is not None:
                 self._fast.set_memory_state(snapshot.c_memory)
             self._k = snapshot.k
+            if snapshot.contacts is not None:
+                self._contact_row[:] = snapshot.contacts
             self._table = SampleTable(self.params.n_links)
             if snapshot.samples is not None:
                 for row in snapshot.samples:
@@ -540,7 +585,7 @@ class Simulation:
 
     def _setup_key(self) -> tuple:
         return (self.params, self.timestep, self.control_period, mujoco.mjtIntegrator(
-            self.plant.model.opt.integrator).name, self.friction, self.controller_backend)
+            self.plant.model.opt.integrator).name, self.friction, self.controller_backend, self.obstacles)
 
     def _run(self, k_end: int, final: bool) -> None:
         if self._status != "completed":
@@ -603,12 +648,16 @@ class Simulation:
         isfinite, state_arrays, trusted, step = math.isfinite, plant.state_arrays, Observation._trusted, \
             mujoco.mj_step
         observe = self.recorder is not None or self.progress is not None
+        reader, crow, (c_lo, c_hi) = self._contacts, self._contact_row, self._contact_cols
+        if reader is not None:
+            from snake_mj.contacts import Contacts
         with self._friction_context() as stage:
             stage_errors = stage.errors if stage is not None else ()  # raised inside a step (signals)
             for k in range(k0, last + 1):
                 t = k * dt
                 cm, heading, q, cmv, hr, qd, theta = state_arrays()
-                obs = trusted(plant, cm, heading, q, cmv, hr, qd)
+                obs = trusted(plant, cm, heading, q, cmv, hr, qd,
+                              Contacts.from_block(crow, n) if reader is not None else None)
                 fault = None
                 try:
                     tau = np.asarray(controller(t, obs), dtype=float)
@@ -626,6 +675,7 @@ class Simulation:
                     for (lo, hi), value in zip(state_columns, (cm, q, theta, cmv, qd, tau)):
                         row[lo:hi] = value
                     row[ia_lo:ia_hi] = applied(tau)
+                    row[c_lo:c_hi] = crow
                     info = getattr(controller, "last", None) if fault is None else None
                     if info is not None:
                         for name, lo, hi in columns:
@@ -653,6 +703,8 @@ class Simulation:
                     step(m, d)
                 if stage_errors:
                     raise stage_errors[0]
+                if reader is not None:
+                    reader.read(d, crow)
                 self._k = k + 1
                 if not isfinite(sum(d.qpos.tolist()) + sum(d.qvel.tolist())):
                     self._stop("diverged", f"t = {t + dt:.4f} s: the state became non-finite", {"t": t + dt})
@@ -716,6 +768,9 @@ class Simulation:
                     mujoco.mj_step(m, d)
                 if stage_errors:
                     raise stage_errors[0]
+                if self._contacts is not None and ((k + 1) % every == 0 or k + 1 == last):
+                    # only for the rows kept (the C controller does not read them)
+                    self._contacts.read(d, self._contact_row)
                 self._k = k + 1
                 if k % 1000 == 999 and _warned(d):
                     self._stop("diverged", f"t = {t + dt:.4f} s: {_warned(d)}", {"t": t + dt})
@@ -729,6 +784,8 @@ class Simulation:
         row = table.append()
         row[:] = record
         row[table.offsets["t"][0]] = t
+        lo, hi = self._contact_cols
+        row[lo:hi] = self._contact_row
         if faulted:  # as a faulted Python controller: the state, and NaN for what it did not compute
             for name in _INFO_SIGNALS + ("torques", "applied_torques"):
                 lo, hi = table.offsets[name]
@@ -864,7 +921,8 @@ def _blank_controller_signals(row: np.ndarray, n: int) -> None:
 
 
 _T_COLUMN = SIGNALS.offsets(2)["t"][0]   # the first column, whatever N
-_PART_ATTRIBUTES = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait"}
+_PART_ATTRIBUTES = {"path": "path", "guidance": "guidance", "heading": "heading_law", "gait": "gait",
+                    "joint": "joint_law"}
 
 
 def check_part(controller, kind: str, part) -> None:
@@ -923,7 +981,8 @@ def _warned(d: mujoco.MjData) -> str:
 def simulate(params: SnakeParams, controller, duration: float, initial: SnakeState | None = None,
              timestep: float = 1e-3, *, control_period: float | None = None, integrator: str = "rk4",
              friction: str = "auto", recorder=None, sample_every: int = 1, progress=None,
-             model: mujoco.MjModel | None = None, controller_backend: str = "auto", save=None) -> Trajectory:
+             model: mujoco.MjModel | None = None, controller_backend: str = "auto", save=None,
+             obstacles=None) -> Trajectory:
     """Simulate ``controller`` on the snake ``params`` for ``duration`` seconds: ``Simulation(...)``, then
     ``advance(duration)`` and ``finish()``. The arguments are those of ``Simulation``; ``duration`` [s] is a
     whole number of control periods. ``save``: a path; the run is also written there as a ``.rrd``
@@ -945,11 +1004,11 @@ def simulate(params: SnakeParams, controller, duration: float, initial: SnakeSta
         return recorded_run(rec, lambda r: simulate(
             params, controller, duration, initial, timestep, control_period=control_period, integrator=integrator,
             friction=friction, recorder=r, sample_every=sample_every, progress=progress, model=model,
-            controller_backend=controller_backend))
+            controller_backend=controller_backend, obstacles=obstacles))
     sim = Simulation(params, controller, timestep=timestep, control_period=control_period,
                      integrator=integrator, friction=friction, controller_backend=controller_backend,
                      recorder=recorder, sample_every=sample_every, progress=progress, model=model,
-                     initial=initial)
+                     initial=initial, obstacles=obstacles)
     duration = check_positive("duration", duration)
     check_period(duration, sim.control_period, "duration", "control period")
     sim.advance(duration)

@@ -35,7 +35,24 @@ def _parser() -> command.ArgumentParser:
                                                             "most snake_mj.limits.WORKERS_PER_CORE_MAX per core)")
     p.add_argument("--no-rrd", action="store_true", help="do not write the .rrd recordings")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--suite", choices=("laws", "obstacles"), default="laws",
+                   help="laws (default): the path-following laws; obstacles: peg fields x grounds x controllers "
+                        "(snake_mj.benchmark.obstacles; --seeds is its starts per cell)")
     return p
+
+
+def _obstacles(args, out: Path) -> int:
+    from snake_mj.benchmark.obstacles import run_obstacles, write_doc
+
+    data = run_obstacles(out, quick=args.quick, workers=args.workers, seeds=args.seeds)
+    if args.doc:
+        write_doc(data, args.doc)
+    if not args.quiet:
+        for c in data["cells"]:
+            command.say(f"hex {c['spacing']:g} m {c['ground']:11s} mu {c['mu']:g} {c['controller']:4s}: success "
+                        f"{c['success_rate']:.0%}, mean speed {c['mean_speed']:.3f} m/s, jams {c['jam_rate']:.0%}")
+        command.say(f"{data['runs']} runs in {data['wall_time']:.0f} s")
+    return EXIT_OK
 
 
 def _written_by_the_benchmark(rel: Path) -> bool:
@@ -77,6 +94,8 @@ def _checked(args):
 def _body(argv, signals) -> int:
     args = _parser().parse_args(argv)
     out = _checked(args)
+    if args.suite == "obstacles":
+        return _obstacles(args, out)
     from snake_mj.benchmark import run_benchmark, write_doc
 
     started = time.perf_counter()
