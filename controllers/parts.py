@@ -59,7 +59,10 @@ import dataclasses
 import functools
 import importlib
 import importlib.metadata
+import importlib.util
 import math
+import os
+import sys
 import typing
 import warnings
 from collections.abc import Iterable
@@ -369,13 +372,45 @@ def make_part(kind: str, name: str, **values) -> Part:
 
 
 def load_plugins(modules: Iterable[str]) -> list[str]:
-    """Import each module (which registers its parts); ParameterError naming the one that fails."""
+    """Import each plugin (which registers its parts): a module name (``mypkg.parts``) or the path of a
+    Python file (``examples/plugin_heading.py``, relative to the working directory; loaded once per
+    file, as the module ``snake_mj_plugin_<stem>``). ParameterError naming the one that fails."""
     loaded = []
     for module in modules:
         try:
-            importlib.import_module(module)
+            if _is_file_path(module):
+                _load_file(module)
+            else:
+                importlib.import_module(module)
         except Exception as exc:  # noqa: BLE001 - reported with the module's name
-            raise ParameterError("plugin", module, f"an importable module that registers parts "
-                                 f"({type(exc).__name__}: {exc})") from None
+            what = "a Python file that registers parts" if _is_file_path(module) else \
+                "an importable module (or a .py file) that registers parts"
+            raise ParameterError("plugin", module, f"{what} ({type(exc).__name__}: {exc})") from None
         loaded.append(module)
     return loaded
+
+
+def _is_file_path(plugin: str) -> bool:
+    return plugin.endswith(".py") or "/" in plugin or os.sep in plugin
+
+
+_FILES: dict[str, object] = {}
+
+
+def _load_file(plugin: str) -> None:
+    path = os.path.realpath(plugin)
+    if path in _FILES:
+        return
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no such file: {path}")
+    stem = os.path.splitext(os.path.basename(path))[0]
+    name = "snake_mj_plugin_" + "".join(c if c.isalnum() else "_" for c in stem)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module   # dataclasses look the module up while the class is made
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    _FILES[path] = module

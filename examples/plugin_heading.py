@@ -1,9 +1,10 @@
 """A heading law of one's own, as a plugin: one class, registered, selectable from the command line.
 
-    python -m snake_mj.run --plugin examples.plugin_heading --heading-law proportional --heading.k 0.8
+    python -m snake_mj.run --plugin examples/plugin_heading.py --heading-law proportional --heading.k 0.8
 
-(run from the repository root, so that ``examples`` is importable; any importable module works the same
-way, and ``plugins = ["examples.plugin_heading"]`` does it from a TOML scenario). The law has no C kernel,
+(a file path, from any directory; an importable module name works the same way, e.g.
+``--plugin examples.plugin_heading`` from the repository root, and ``plugins = ["examples/plugin_heading.py"]``
+does it from a TOML scenario). The law has no C kernel,
 so the stack runs in C and calls it back once per control period ("mixed controller" in the summary).
 """
 

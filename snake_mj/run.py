@@ -27,7 +27,9 @@ if __name__ == "__main__":
 
 import argparse
 import contextlib
+import difflib
 import dis
+import hashlib
 import json
 import math
 import os
@@ -50,7 +52,7 @@ from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Layer, Scenario
 from snake_mj.sim import CONTROLLER_BACKENDS, FRICTION_MODES
 
-__all__ = ["main", "summarize"]
+__all__ = ["default_save_path", "log_outcome", "main", "summarize"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 PROG = "python -m snake_mj.run"
@@ -85,17 +87,47 @@ _KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # exit status 2 with a one-line message, as argparse does, no traceback
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+    def error(self, message):
+        """Exit status 2 with one line (no 40-line usage): the message, a "did you mean" for a mistyped
+        flag, and where the full list is."""
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}{self._suggestion(message)} "
+                              f"({self.prog} --help lists every flag)\n")
+
+    def _suggestion(self, message: str) -> str:
+        if not message.startswith("unrecognized arguments:"):
+            return ""
+        flags = [o for action in self._actions for o in action.option_strings if o.startswith("--")]
+        hints = []
+        for word in message.split(":", 1)[1].split():
+            close = difflib.get_close_matches(word.split("=", 1)[0], flags, n=1, cutoff=0.6)
+            if word.startswith("-") and close:
+                hints.append(f"{close[0]} (for {word})")
+        if len(hints) == 1:
+            hints = [hints[0].split(" (for ")[0]]
+        return f"; did you mean {' and '.join(hints)}?" if hints else ""
 
 
 def _value(text: str):
-    """A flag's value in TOML syntax (numbers, true/false, [[x, y], ...], "text"); bare words are text."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+    """A flag's value in TOML syntax (numbers, true/false, [[x, y], ...], "text"); bare words are text.
+    A point can also be written ``1,2`` or ``(1, 2)`` (read as ``[1, 2]``)."""
+    for candidate in (text, _as_list(text)):
+        if candidate is None:
+            continue
+        try:
+            return tomllib.loads(f"v = {candidate}")["v"]
+        except tomllib.TOMLDecodeError:
+            pass
+    return text
+
+
+def _as_list(text: str) -> str | None:
+    """``(a, b)`` and ``a,b`` as the TOML list ``[a, b]`` (parentheses nested too), else None."""
+    stripped = text.strip()
+    if stripped.startswith("(") and stripped.endswith(")"):
+        return stripped.replace("(", "[").replace(")", "]")
+    if "," in stripped and not stripped.startswith(("[", '"', "'")):
+        return f"[{stripped}]"
+    return None
 
 
 def _names(kind: str) -> str:
@@ -159,9 +191,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="|tau_i| <= NM at the plant's joints [N m] (default 0: none); the record keeps "
                            "the demanded (torques) and applied (applied_torques) torques")
     p.add_argument("--config", metavar="FILE", help="TOML scenario; flags override it")
-    p.add_argument("--save", metavar="PATH", help="recording file (default runs/<path>.rrd)")
+    p.add_argument("--save", metavar="PATH", help="recording file; replaced if it exists (default: runs/ and a name for the scenario, "
+                   "e.g. runs/slope.rrd, runs/slope-paper.rrd; never replacing another scenario's recording)")
     p.add_argument("--no-save", action="store_true", help="do not write a recording")
-    p.add_argument("--spawn", action="store_true", help="stream to a live Rerun viewer")
+    p.add_argument("--spawn", action="store_true",
+                   help="stream to a live Rerun viewer (needs a display; without one: rerun --web-viewer FILE)")
     p.add_argument("--record-rate", type=float, default=None,
                    help="samples per second of simulated time in the recording and the summary (default "
                         "100, or the control rate if lower; at most the control rate)")
@@ -292,6 +326,73 @@ def _in_place(path: Path) -> bool:
         return not stat.S_ISREG(os.stat(text).st_mode)
     except OSError:
         return False
+
+
+#: the part each kind takes by default: a default save name names only the parts that differ
+_DEFAULT_PARTS = ("guidance", "heading", "gait")
+
+
+def default_save_path(scenario: Scenario, folder: str | os.PathLike = "runs") -> Path:
+    """The recording's default file, named after the scenario: ``FOLDER/<path>.rrd`` for the paper's
+    scenario on that path; then ``-<part>`` for each of the guidance, heading law and gait that is not the
+    default one (``runs/slope-ilos-cascaded.rrd``), and ``-<8 hex digits>`` of the scenario's values when
+    any other value differs from the defaults of those parts (``runs/slope-paper-1c0e4b2a.rrd``): two
+    different scenarios do not share a default name."""
+    base = Scenario(path=scenario.path.name, **{k: getattr(scenario, k).name for k in _DEFAULT_PARTS})
+    stem = [scenario.path.name] + [getattr(scenario, k).name for k in _DEFAULT_PARTS
+                                   if getattr(scenario, k).name != getattr(Scenario(), k).name]
+    mine, theirs = _scenario_values(scenario), _scenario_values(base)
+    if mine != theirs:
+        stem.append(hashlib.sha256(json.dumps(mine, sort_keys=True, default=repr).encode()).hexdigest()[:8])
+    return Path(folder) / ("-".join(stem) + ".rrd")
+
+
+def _scenario_values(scenario: Scenario) -> dict:
+    return {k: v for k, v in scenario.to_dict().items() if k != "plugins"}
+
+
+def _recorded_parameters(path: Path) -> str | None:
+    """The ``run/parameters`` text of an existing recording, or None (not one of ours, unreadable)."""
+    from snake_mj.rrd import read_static
+
+    try:
+        value = read_static(path, "run/parameters", "TextDocument:text")
+    except Exception:  # noqa: BLE001 - any file we cannot read is "another recording"
+        return None
+    return value[0] if isinstance(value, list) and value else value if isinstance(value, str) else None
+
+
+def _choose_save(args, scenario: Scenario) -> tuple[Path, str | None]:
+    """The recording's file and a note for stderr (or None). ``--save PATH`` replaces PATH if it exists,
+    and says so; the default name (``default_save_path``) replaces only a recording of the same scenario:
+    a file there that holds another one (or one we cannot read) is kept, and the run goes to the first
+    free ``NAME-2.rrd``, ``NAME-3.rrd``, ..., saying so."""
+    if args.save:
+        path = Path(args.save)
+        note = f"--save {path}: replacing the existing file (as asked)" if path.is_file() else None
+        return path, note
+    from snake_mj.recording.text import parameters_markdown
+
+    wanted = parameters_markdown(scenario.flat())
+    first = candidate = default_save_path(scenario)
+    for n in range(2, 10_000):
+        if not candidate.exists():
+            break
+        if candidate.is_file() and _recorded_parameters(candidate) == wanted:
+            return candidate, f"recording: replacing {candidate}, an earlier recording of the same scenario"
+        candidate = first.with_name(f"{first.stem}-{n}{first.suffix}")
+    if candidate == first:
+        return candidate, None
+    return candidate, (f"recording: {first} holds a recording of another scenario and is kept; this run goes "
+                       f"to {candidate} (--save PATH chooses the file)")
+
+
+def has_display() -> bool:
+    """Whether a desktop viewer can open here: on Linux and the BSDs an X or Wayland display is set
+    (``DISPLAY``, ``WAYLAND_DISPLAY``); macOS and Windows always have one."""
+    if sys.platform.startswith(("darwin", "win", "cygwin")):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _check_collisions(outputs: dict[str, Path | None], config: str | None) -> None:
@@ -658,6 +759,16 @@ def _close_recorder(recorder, save: Path | None, signals: _Signals) -> str | Non
     return None
 
 
+def log_outcome(recorder, traj, summary: dict) -> None:
+    """How the run ended, in its recording, as the command line writes it: ``run/status`` (the status,
+    the cause and its numbers, why the paper's law stops, and ``summary``, e.g. ``summarize(...)``, without
+    the keys the status already shows) and the last line of ``run/log``. The benchmark's recordings are
+    written with it too."""
+    recorder.log_outcome(traj, summary={k: v for k, v in summary.items()
+                                        if k not in ("scenario", "details", "message", "status")},
+                         explanation=_explanation(traj))
+
+
 def _explanation(traj) -> str:
     """Why a run of the paper's law stops, in words ("" for other stops)."""
     if "sum_beta" not in traj.details:
@@ -712,10 +823,15 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
             scenario, given = _scenario(args)
         for w in early:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        save = None
+        if args.spawn and not has_display():   # before anything is written
+            file = args.save or default_save_path(scenario)
+            parser.exit(EXIT_USAGE, f"{parser.prog}: error: --spawn: no display to open the Rerun viewer on "
+                                    f"(DISPLAY and WAYLAND_DISPLAY are unset); run without --spawn and watch the "
+                                    f"recording in a browser with `rerun --web-viewer {file}`\n")
+        save = save_note = None
         if not args.no_save:
-            save = _check_output(Path(args.save) if args.save else Path("runs") / f"{scenario.path.name}.rrd",
-                                 "--save", devices=False)
+            save, save_note = _choose_save(args, scenario)
+            save = _check_output(save, "--save", devices=False)
         summary_path = _check_output(Path(args.summary_json), "--summary-json", devices=True) \
             if args.summary_json else None
         _check_collisions({"--save": save, "--summary-json": summary_path}, args.config)
@@ -726,6 +842,8 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
 
+    if save_note is not None:
+        _say(save_note, sys.stderr)
     params = scenario.params()
     progress = ProgressBar(enabled=_isatty(sys.stderr) and not args.quiet)
     recorder = guard = None
@@ -765,9 +883,7 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
     if recorder is not None and traj is not None:   # the outcome, in the recording itself
         told = _summary(traj, scenario, save, signals, failures)
         with contextlib.suppress(Exception):      # a failed write is reported by the close below
-            recorder.log_outcome(traj, summary={k: v for k, v in told.items()
-                                                if k not in ("scenario", "details", "message", "status")},
-                                 explanation=_explanation(traj))
+            log_outcome(recorder, traj, told)
     if recorder is not None:
         why = _close_recorder(recorder, save, signals)
         if why:

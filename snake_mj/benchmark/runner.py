@@ -2,13 +2,15 @@
 
 A run is ``Scenario.simulate`` (the C form of the controller inside ``mj_step``, the same loop as any run)
 with the samples kept every ``SAMPLE_EVERY`` control periods (100 Hz), a ``snake_mj.recording.Recorder``
-writing ``DIR/runs/<id>.rrd``, and ``snake_mj.metrics.run_metrics`` for its record. The runs go to a
+writing ``DIR/runs/<id>.rrd`` as the command line writes its recordings (the parameters in
+``run/parameters``, the run's log, its status and summary: ``snake_mj.run.log_outcome``), and ``snake_mj.metrics.run_metrics`` for its record. The runs go to a
 ``concurrent.futures.ProcessPoolExecutor`` with the "spawn" context, one worker per core by default; each
 returns its record and a thinned trace (CM and cross-track error) for the figures.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -31,17 +33,22 @@ def run_one(task: dict) -> dict:
     """One run: ``task`` = {"id", "law", "path", "case", "scenario" (``Scenario.to_dict()``), "rrd" (a path or
     None)}; returns {"record": ..., "trace": {"t", "cm", "e"}} (plain lists)."""
     from snake_mj.recording import Recorder
+    from snake_mj.run import log_outcome, summarize
     from snake_mj.scenario import Scenario
 
     scenario = Scenario.from_dict(task["scenario"])
-    params = scenario.params()
     recorder = None
-    if task["rrd"] is not None:
+    if task["rrd"] is not None:   # written as the command line writes its own: parameters, log, status
         Path(task["rrd"]).parent.mkdir(parents=True, exist_ok=True)
-        recorder = Recorder(params.n_links, params.link_half_length, params.link_radius,
-                            path_polyline=scenario.path_polyline(), save=task["rrd"], geometry_every=10)
+        recorder = Recorder.for_scenario(scenario, save=task["rrd"], geometry_every=10,
+                                         recording_name=task["id"])
+        recorder.log_event(f"benchmark run {task['id']}: law {task['law']}, path {task['path']}, case "
+                           f"{task['case']}", "INFO", 0.0)
     try:
-        traj = scenario.simulate(recorder=recorder, sample_every=SAMPLE_EVERY)
+        with recorder.capture_warnings() if recorder is not None else contextlib.nullcontext():
+            traj = scenario.simulate(recorder=recorder, sample_every=SAMPLE_EVERY)
+        if recorder is not None:
+            log_outcome(recorder, traj, summarize(traj, scenario.duration, scenario.make_path()))
     finally:
         if recorder is not None:
             recorder.close()

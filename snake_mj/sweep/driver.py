@@ -27,7 +27,7 @@ from snake_mj.sweep.engines import WorkerLost, make_engine
 from snake_mj.sweep.spec import Run, Spec, load_spec
 from snake_mj.sweep.store import OutputDir
 from snake_mj.sweep.waves import Waves
-from snake_mj.sweep.worker import run_chunk
+from snake_mj.sweep.worker import code_files, run_chunk
 
 __all__ = ["SweepFailed", "SweepSummary", "chunk_id", "run_sweep"]
 
@@ -112,15 +112,18 @@ def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | Non
     try:
         done = store.done()
         pending = [r for r in spec.runs if r.run_id not in done]
-        if own_engine:
+        if own_engine and pending:   # a finished sweep starts no engine (a Dask cluster takes seconds)
             engine = make_engine(kind, workers, scheduler)
-        size = chunk_size or spec.chunk_size or auto_chunk_size(len(pending), engine.capacity())
-        summary = SweepSummary(store.path, len(spec.runs), len(done), 0, {}, 0.0, engine.describe(), size,
+        capacity = engine.capacity() if engine is not None else 1
+        size = chunk_size or spec.chunk_size or auto_chunk_size(len(pending), capacity)
+        summary = SweepSummary(store.path, len(spec.runs), len(done), 0, {}, 0.0,
+                               engine.describe() if engine is not None else "no engine (nothing to run)", size,
                                spec.duplicates)
         if progress is not None:
             progress(len(done), len(spec.runs))
         try:
-            _execute(spec, store, engine, pending, size, summary, progress)
+            if pending:
+                _execute(spec, store, engine, pending, size, summary, progress)
         except KeyboardInterrupt as exc:
             summary.interrupted = getattr(exc, "signal_name", "SIGINT")
             raise
@@ -183,5 +186,6 @@ def _execute(spec: Spec, store: OutputDir, engine, pending: list[Run], size: int
 
 
 def _task_options(spec: Spec) -> dict:
-    return {**spec.options(), "trajectory_every": spec.trajectory_every}
+    # code_files: a worker with other code names the files that differ (snake_mj.sweep.worker)
+    return {**spec.options(), "trajectory_every": spec.trajectory_every, "code_files": code_files()}
 

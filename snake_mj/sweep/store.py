@@ -29,6 +29,7 @@ import pyarrow.parquet as pq
 
 from snake_mj.metrics import METRIC_KEYS
 from snake_mj.params import ParameterError
+from snake_mj.sweep.worker import code_difference, code_files, code_origin
 
 __all__ = ["RESULT_COLUMNS", "SUMMARY_TYPES", "OutputDir", "read_runs", "runs_schema"]
 
@@ -81,7 +82,8 @@ class OutputDir:
         s = self.spec
         return {"format": 1, "plan_digest": s.digest(), "code": s.code, "runs": len(s.runs),
                 "duplicates_dropped": s.duplicates, "axes": list(s.axes), "axis_types": list(s.axis_types),
-                "options": s.options(), "trajectory_every": s.trajectory_every}
+                "options": s.options(), "trajectory_every": s.trajectory_every,
+                "code_origin": code_origin(), "code_files": code_files()}
 
     def open(self) -> OutputDir:
         """Create or reopen the directory for this spec; ParameterError("--out", ...) if it holds another
@@ -101,9 +103,8 @@ class OutputDir:
         if meta.exists():
             theirs = json.loads(meta.read_text())
             if theirs.get("plan_digest") != mine["plan_digest"]:
-                why = ("the code changed since (code version {} there, {} here)".format(theirs.get("code"),
-                                                                                       mine["code"])
-                       if theirs.get("code") != mine["code"] else "the spec's runs or outputs differ")
+                why = (_code_changed(theirs, mine) if theirs.get("code") != mine["code"]
+                       else "the spec's runs or outputs differ")
                 self.close()
                 raise ParameterError("--out", str(self.path), f"the directory of this sweep; it holds "
                                      f"another one: {why}. Use a new --out")
@@ -195,6 +196,15 @@ class OutputDir:
     def log_session(self, record: dict) -> None:
         with open(self.path / "sessions.jsonl", "a") as fh:
             fh.write(json.dumps(record, default=str) + "\n")
+
+
+def _code_changed(theirs: dict, mine: dict) -> str:
+    """Why the code versions of a sweep's directory and of this process differ, naming the files."""
+    where = f"{theirs['code_origin']} there, {mine['code_origin']} here" if "code_origin" in theirs else \
+        f"{mine['code_origin']} here"
+    differ = code_difference(theirs["code_files"], mine["code_files"]) if "code_files" in theirs else \
+        "the directory does not list its files"
+    return f"the code changed since (code version {theirs.get('code')} there, {mine['code']} here; {where}; {differ})"
 
 
 def _trajectory_table(parts: list[dict]) -> pa.Table:

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CodeMismatch", "RunInterrupted", "code_version", "run_chunk", "worker_name"]
+__all__ = ["CodeMismatch", "RunInterrupted", "code_difference", "code_files", "code_origin", "code_version",
+           "run_chunk", "worker_name"]
 
 
 class CodeMismatch(RuntimeError):
@@ -40,24 +41,69 @@ class RunInterrupted(RuntimeError):
     """A run of the chunk was interrupted (Ctrl-C reached the worker); the chunk has no result."""
 
 
+#: the files of the package that make its code: what a run imports or compiles
+CODE_SUFFIXES = (".py", ".c", ".h")
+
+
+@functools.cache
+def code_files() -> dict[str, str]:
+    """``{relative path: 16 hex digits of its SHA-256}`` of every ``*.py``, ``*.c`` and ``*.h`` file of the
+    ``snake_mj`` package that Python imports here, paths relative to the package's directory and
+    ``/``-separated. The walk follows the ``controllers`` link of the source tree, so that the source tree
+    and an installed copy of the same commit (where ``controllers/`` is a plain directory) give the same
+    files; ``__pycache__``, hidden directories and build products are left out."""
+    import snake_mj
+
+    root = Path(snake_mj.__file__).parent
+    files = {}
+    for folder, dirs, names in os.walk(root, followlinks=True):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__" and not d.startswith("."))
+        for name in names:
+            if name.endswith(CODE_SUFFIXES) and not name.startswith("."):
+                path = Path(folder, name)
+                files[path.relative_to(root).as_posix()] = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    return dict(sorted(files.items()))
+
+
+def code_origin() -> str:
+    """Where the code comes from: ``"the source tree DIR"`` (a checkout: its parent holds pyproject.toml)
+    or ``"the installed copy DIR"``."""
+    import snake_mj
+
+    root = Path(snake_mj.__file__).parent
+    kind = "source tree" if (root.parent / "pyproject.toml").is_file() else "installed copy"
+    return f"the {kind} {root}"
+
+
+def code_difference(theirs: dict[str, str], mine: dict[str, str] | None = None) -> str:
+    """The files in which two ``code_files()`` differ, in words (at most 8 named), or "" if none do."""
+    mine = code_files() if mine is None else mine
+    changed = sorted(k for k in mine.keys() & theirs.keys() if mine[k] != theirs[k])
+    only_theirs, only_mine = sorted(theirs.keys() - mine.keys()), sorted(mine.keys() - theirs.keys())
+
+    def names(keys):
+        return ", ".join(keys[:8]) + (f" and {len(keys) - 8} more" if len(keys) > 8 else "")
+
+    parts = ([f"changed: {names(changed)}"] if changed else []) + \
+        ([f"only there: {names(only_theirs)}"] if only_theirs else []) + \
+        ([f"only here: {names(only_mine)}"] if only_mine else [])
+    return "; ".join(parts)
+
+
 @functools.cache
 def code_version() -> str:
-    """``"<snake-mj version>+<12 hex digits>"``: a hash of the sources of ``snake_mj`` and ``controllers``
-    (``*.py``, ``*.c``, ``*.h`` present in the installed packages), the MuJoCo version and whether the
-    native library loads (its friction and controller agree with Python's to 1e-12, not bit for bit)."""
+    """``"<snake-mj version>+<12 hex digits>"``: a hash of ``code_files()`` (each file's relative path
+    and content: the same code gives the same version wherever Python starts, source tree or installed
+    copy), the MuJoCo version and whether the native library loads (its friction and controller agree
+    with Python's to 1e-12, not bit for bit)."""
     import mujoco
 
-    import snake_mj.controllers as controllers
     import snake_mj
     from snake_mj import native
 
     h = hashlib.sha256()
-    for package in (snake_mj, controllers):
-        root = Path(package.__file__).parent
-        for path in sorted(root.rglob("*")):
-            if path.suffix in (".py", ".c", ".h") and "__pycache__" not in path.parts:
-                h.update(path.relative_to(root.parent).as_posix().encode() + b"\0")
-                h.update(path.read_bytes() + b"\0")
+    for rel, digest in code_files().items():
+        h.update(f"{rel}\0{digest}\0".encode())
     h.update(f"mujoco {mujoco.__version__} native {native.available()}".encode())
     return f"{snake_mj.__version__}+{h.hexdigest()[:12]}"
 
@@ -75,8 +121,11 @@ def worker_name() -> str:
 def run_chunk(base: dict, axes: tuple, tasks: list, options: dict, code: str) -> tuple[list, list]:
     """Run the chunk's tasks (see the module docstring)."""
     if code != code_version():
-        raise CodeMismatch(f"worker {worker_name()} runs snake-mj {code_version()}, the driver {code}: "
-                           "install the same code on every worker")
+        theirs = options.get("code_files")
+        differ = code_difference(theirs) if theirs else ""
+        raise CodeMismatch(f"worker {worker_name()} runs snake-mj {code_version()} from {code_origin()}, the "
+                           f"driver {code}" + (f" ({differ})" if differ else "") +
+                           ": install the same code on every worker")
     from snake_mj.sweep.spec import merge
 
     worker = worker_name()

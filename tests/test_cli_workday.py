@@ -1,0 +1,120 @@
+"""A researcher's working day on the command line (issue 20): nothing silently replaced, flags as one
+types them, a headless machine told what to do, every recording explaining itself."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from snake_mj import rrd
+from snake_mj.run import default_save_path, main
+from snake_mj.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SHORT = ["--duration", "0.2", "--quiet", "--record-rate", "100"]
+
+
+def _cli(*args, cwd, env=None, timeout=300):
+    env = dict(os.environ if env is None else env, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "snake_mj.run", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+# -- the default --save names the scenario ---------------------------------------------------------------
+def test_the_default_recording_name_names_the_scenario():
+    assert default_save_path(Scenario()) == Path("runs/slope.rrd")            # the README's run
+    assert default_save_path(Scenario(path="circle")) == Path("runs/circle.rrd")
+    laws = default_save_path(Scenario(heading="cascaded", guidance="ilos"))
+    assert laws == Path("runs/slope-ilos-cascaded.rrd")
+    paper = default_save_path(Scenario(heading="paper"))
+    assert paper == Path("runs/slope-paper.rrd")
+    # any other value differs: a digest of the values, different for different values
+    short, other = default_save_path(Scenario(duration=10.0)), default_save_path(Scenario(duration=20.0))
+    assert short.name.startswith("slope-") and len(short.stem) == len("slope-") + 8
+    assert short != other != Path("runs/slope.rrd")
+    radius = default_save_path(Scenario(path="circle", **{"path.radius": 3.0}))
+    assert radius.name.startswith("circle-") and radius != Path("runs/circle.rrd")
+    # the same scenario, however written, has the same name
+    assert default_save_path(Scenario(duration=10.0)) == default_save_path(Scenario().replace(duration=10.0))
+
+
+def test_comparing_laws_never_replaces_another_laws_recording(tmp_path):
+    # (each run in tmp_path: the default folder runs/ is relative to the working directory)
+    first = _cli("--path", "slope", *SHORT, cwd=tmp_path)
+    second = _cli("--path", "slope", "--heading-law", "cascaded", "--guidance", "ilos", *SHORT, cwd=tmp_path)
+    third = _cli("--path", "slope", "--heading-law", "paper", *SHORT, cwd=tmp_path)
+    assert first.returncode == 0 and second.returncode == 0 and third.returncode == 3, third.stderr
+    files = sorted(p.name for p in (tmp_path / "runs").glob("*.rrd"))
+    assert len(files) == 3, files
+    for f in (tmp_path / "runs").glob("*.rrd"):
+        assert rrd.verify(f)
+    # the same scenario again replaces its own recording, and says so
+    again = _cli("--path", "slope", *SHORT, cwd=tmp_path)
+    assert again.returncode == 0 and "an earlier recording of the same scenario" in again.stderr
+    assert len(list((tmp_path / "runs").glob("*.rrd"))) == 3
+
+
+def test_a_file_of_another_scenario_at_the_default_name_is_kept(tmp_path):
+    target = tmp_path / default_save_path(Scenario(duration=0.2))
+    target.parent.mkdir()
+    target.write_bytes(b"an older recording, written by something else")
+    r = _cli("--path", "slope", *SHORT, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert target.read_bytes() == b"an older recording, written by something else"
+    moved = target.with_name(f"{target.stem}-2.rrd")
+    assert rrd.verify(moved)
+    assert f"{target.relative_to(tmp_path)} holds a recording of another scenario and is kept" in r.stderr
+    assert str(moved.relative_to(tmp_path)) in r.stderr
+
+
+def test_save_path_replaces_on_purpose_and_says_so(tmp_path):
+    out = tmp_path / "mine.rrd"
+    out.write_bytes(b"old")
+    r = _cli("--save", str(out), *SHORT, cwd=tmp_path)
+    assert r.returncode == 0 and rrd.verify(out)
+    assert f"--save {out}: replacing the existing file (as asked)" in r.stderr
+
+
+# -- headless viewing -----------------------------------------------------------------------------------
+def test_spawn_without_a_display_fails_at_once_with_the_web_viewer_hint(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = _cli("--spawn", *SHORT, cwd=tmp_path, env=env)
+    assert r.returncode == 2
+    assert "no display" in r.stderr and "rerun --web-viewer runs/" in r.stderr
+    assert not (tmp_path / "runs").exists()          # nothing was simulated, nothing written
+
+
+# -- flags as one types them ----------------------------------------------------------------------------
+@pytest.mark.parametrize("text", ["1,2", "(1, 2)", "[1, 2]", " (1,2) "])
+def test_a_point_flag_takes_the_usual_spellings(tmp_path, text):
+    summary = tmp_path / "s.json"
+    code = main(["--path", "circle", "--path.center", text, *SHORT, "--no-save", "--summary-json", str(summary)])
+    assert code == 0
+    assert json.loads(summary.read_text())["scenario"]["path"]["center"] == [1.0, 2.0]
+
+
+def test_a_mistyped_flag_is_one_line_with_did_you_mean(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--duraton", "1"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "did you mean --duration?" in err and "usage:" not in err
+    with pytest.raises(SystemExit):
+        main(["--heading.kp", "1", "--pathh", "circle"])
+    err = capsys.readouterr().err
+    assert "--heading.k_p (for --heading.kp)" in err and "--path (for --pathh)" in err
+
+
+def test_a_plugin_is_a_file_path_from_any_directory(tmp_path):
+    plugin = ROOT / "examples" / "plugin_heading.py"
+    summary = tmp_path / "s.json"
+    r = _cli("--plugin", os.path.relpath(plugin, tmp_path), "--heading-law", "proportional", "--heading.k", "0.8",
+             *SHORT, "--no-save", "--summary-json", str(summary), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(summary.read_text())["scenario"]["heading"] == {"law": "proportional", "k": 0.8,
+                                                                        "phi0_max": 0.7}
+    missing = _cli("--plugin", "nowhere/plugin.py", *SHORT, cwd=tmp_path)
+    assert missing.returncode == 2 and "plugin = 'nowhere/plugin.py'" in missing.stderr
