@@ -137,8 +137,9 @@ def _names(kind: str) -> str:
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m snake_mj.run", description=__doc__.split("\n\n")[0],
                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_parts_help())
-    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
-                   help="import MODULE first: it registers its own parts (repeatable)")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE|FILE.py",
+                   help="import MODULE (or the Python file FILE.py) first: it registers its own parts "
+                        "(repeatable)")
     p.add_argument("--list-parts", action="store_true", help="list the registered parts and exit")
     parts = p.add_argument_group("the controller's parts (the registry; parameters: --KIND.PARAM, below)")
     parts.add_argument("--path", metavar="NAME", help=f"desired path: {_names('path')} (default: slope, Sec. 8)")
@@ -237,6 +238,12 @@ def _preload_plugins(argv: list[str] | None) -> None:
     load_plugins(modules)
 
 
+def _plugin_path(plugin: str) -> str:
+    """A plugin file's absolute path (the scenario then names the same file from any directory); a
+    module name as it is."""
+    return os.path.abspath(plugin) if plugin.endswith(".py") or os.sep in plugin or "/" in plugin else plugin
+
+
 def _scenario(args) -> tuple[Scenario, list[str]]:
     """Defaults, the config file, then the flags: merged, then validated once (errors name the source);
     and ``key = value (source)`` of every value given (for messages about the whole scenario)."""
@@ -255,7 +262,8 @@ def _scenario(args) -> tuple[Scenario, list[str]]:
             flags[key] = value
             origin[key] = f"--{key}"
     if args.plugin:
-        flags["plugins"] = list(args.plugin) + [m for layer in layers for m in layer.values.get("plugins", [])]
+        flags["plugins"] = [_plugin_path(m) for m in args.plugin] + \
+            [m for layer in layers for m in layer.values.get("plugins", [])]
         origin["plugins"] = "--plugin"
     layers.append(Layer(flags, lambda key: f"flag {origin.get(key, key)}"))
     given = [f"{key} = {value!r} ({layer.where(key)})" for layer in layers for key, value in layer.values.items()

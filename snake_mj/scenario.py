@@ -28,7 +28,8 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   ``sum_beta_min``, ``regularize``. Each names a parameter of one stock part (``ALIASES``); given for
   another selected part it is ignored with a warning. Read as attributes they give the value of the
   part they belong to: the selected one's if it is that part, else that part's default;
-* ``plugins = ["module", ...]``: modules to import first (they register parts).
+* ``plugins = ["module", "file.py", ...]``: modules or Python files to import first (they register parts);
+  in a TOML file, a file's path is relative to the TOML file.
 
 Several sources (defaults, a config file, command-line flags) are merged first and validated once
 (``Scenario.from_layers``); an error names the source of the value it is about.
@@ -37,6 +38,7 @@ Several sources (defaults, a config file, command-line flags) are merged first a
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 import warnings
 from dataclasses import MISSING, dataclass, field, fields, replace
@@ -299,13 +301,19 @@ class Scenario:
         """The mapping of a TOML scenario file; ParameterError naming the file if it cannot be read."""
         try:
             with open(path, "rb") as fh:
-                return tomllib.load(fh)
+                values = tomllib.load(fh)
         except OSError as exc:
             raise ParameterError("config", str(path), f"a readable TOML file ({exc.strerror})") from None
         except UnicodeDecodeError as exc:
             raise ParameterError("config", str(path), f"a UTF-8 TOML file ({exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError("config", str(path), f"valid TOML ({exc})") from None
+        plugins = values.get("plugins")
+        if isinstance(plugins, list):   # a plugin's file path is relative to the file that names it
+            here = os.path.dirname(os.path.abspath(path))
+            values["plugins"] = [os.path.normpath(os.path.join(here, p)) if isinstance(p, str) and
+                                 (p.endswith(".py") or "/" in p) and not os.path.isabs(p) else p for p in plugins]
+        return values
 
     @classmethod
     def from_toml(cls, path) -> Scenario:

@@ -118,3 +118,26 @@ def test_a_plugin_is_a_file_path_from_any_directory(tmp_path):
                                                                         "phi0_max": 0.7}
     missing = _cli("--plugin", "nowhere/plugin.py", *SHORT, cwd=tmp_path)
     assert missing.returncode == 2 and "plugin = 'nowhere/plugin.py'" in missing.stderr
+
+
+# -- the example scenarios ----------------------------------------------------------------------------
+SCENARIOS = sorted((ROOT / "examples" / "scenarios").glob("*.toml"))
+
+
+def test_there_are_example_scenarios():
+    assert len(SCENARIOS) >= 3
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_each_example_scenario_runs_from_another_directory(tmp_path, path):
+    summary = tmp_path / "s.json"
+    r = _cli("--config", str(path), "--duration", "0.3", "--no-save", "--quiet", "--summary-json", str(summary),
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(summary.read_text())
+    assert s["status"] == "completed"
+    written = Scenario.read_toml(path)
+    for kind in ("path", "guidance", "heading"):
+        if kind in written:
+            key = "name" if kind == "path" else "law"
+            assert s["scenario"][kind][key] == written[kind].get("name", written[kind].get("law"))
