@@ -11,7 +11,8 @@ __all__ = ["CountBar", "ProgressBar"]
 
 
 class ProgressBar:
-    """Redraws ``label [#####     ] 42.0%  t = ... s  12.3x real time`` on stderr.
+    """Redraws ``label [#####     ] 42.0%  t = ... s  12.3x real time  ETA 1m05s`` on stderr (the ETA
+    at the real-time factor so far).
 
     Drawn only when ``enabled`` (callers pass ``sys.stderr.isatty()`` and their quiet flag), so logs and
     pipes get no control characters.
@@ -29,7 +30,9 @@ class ProgressBar:
         wall = time.perf_counter() - self.start
         rtf = t / wall if wall > 0 else math.inf
         bar = "#" * int(30 * frac)
-        self._write(f"\r{self.label}[{bar:<30}] {100 * frac:5.1f}%  t = {t:7.2f} s  {rtf:6.1f}x real time")
+        eta = (duration - t) / rtf if rtf > 0 else math.inf
+        self._write(f"\r{self.label}[{bar:<30}] {100 * frac:5.1f}%  t = {t:7.2f} s  {rtf:6.1f}x real time  "
+                    f"ETA {_duration(eta) if frac < 1 else '0s'}  ")
 
     def close(self) -> None:
         if self.enabled:

@@ -315,7 +315,7 @@ def repair(path, *, timeout_s: float = 300.0) -> bool:
 def recover(target, *, partial=None, timeout_s: float = 300.0) -> Path:
     """Turn the partial file of a run that did not end (killed, machine stopped) into a complete
     recording at ``target``: ``rerun rrd migrate`` writes its footer, then it is renamed onto ``target``
-    (a file already there is replaced). ``partial``: which partial file (default: the newest one of
+    (a file already there is replaced), and the killed run's stale ``.lock`` removed. ``partial``: which partial file (default: the newest one of
     ``target`` whose run is not still writing). Returns ``target``.
 
     Raises:
@@ -339,7 +339,34 @@ def recover(target, *, partial=None, timeout_s: float = 300.0) -> Path:
     backup = partial.with_name(partial.stem + ".backup" + partial.suffix)
     if backup.exists():
         backup.unlink()
+    _remove_stale_lock(target)
     return target
+
+
+def _remove_stale_lock(target: Path) -> None:
+    """Remove the lock file a killed run left beside ``target`` (no process holds it); a lock a live run
+    holds stays."""
+    try:
+        import fcntl
+    except ImportError:
+        return
+    path = lock_path(target)
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return                     # a live run holds it
+    try:
+        if os.fstat(fd).st_ino == os.stat(path).st_ino:
+            os.unlink(path)        # while holding it, as a run that finishes does
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def _live_writer(target: Path) -> int | None:

@@ -141,3 +141,56 @@ def test_each_example_scenario_runs_from_another_directory(tmp_path, path):
         if kind in written:
             key = "name" if kind == "path" else "law"
             assert s["scenario"][kind][key] == written[kind].get("name", written[kind].get("law"))
+
+
+# -- every recording explains itself ------------------------------------------------------------------
+def test_a_benchmark_recording_explains_itself(tmp_path):
+    from snake_mj.benchmark import runner
+
+    scenario = Scenario(heading="cascaded", guidance="ilos", duration=0.3)
+    task = runner.task("slope-cascaded-ilos-nominal", "cascaded+ilos", "slope", "nominal", scenario, tmp_path,
+                       rrd=True)
+    result = runner.run_one(task)
+    path = tmp_path / result["record"]["recording"]
+    assert rrd.verify(path)
+    parameters = rrd.read_static(path, "run/parameters", "TextDocument:text")
+    text = parameters[0] if isinstance(parameters, list) else parameters
+    assert "cascaded" in text and "ilos" in text and "duration" in text
+    status = rrd.read_static(path, "run/status", "TextDocument:text")
+    status = status[0] if isinstance(status, list) else status
+    assert "not reported" not in status and "completed" in status
+    _, log = rrd.read_component(path, "run/log", "TextLog:text")
+    lines = [str(x) for x in log]
+    assert any("run started" in x for x in lines) and any("benchmark run slope-cascaded-ilos-nominal" in x
+                                                          for x in lines)
+
+
+def test_recover_removes_the_killed_runs_stale_lock(tmp_path):
+    from snake_mj.recording.sinks import lock_path
+
+    done = tmp_path / "done.rrd"
+    assert main(["--duration", "0.2", "--save", str(done), "--quiet"]) == 0
+    target = tmp_path / "run.rrd"
+    partial = tmp_path / "run.partial-4242.rrd"       # what a killed run leaves: its partial file, its lock
+    partial.write_bytes(done.read_bytes())
+    lock_path(target).write_text("4242\n")
+    assert rrd.recover(target) == target and rrd.verify(target)
+    assert not lock_path(target).exists() and not partial.exists()
+
+
+def test_recover_leaves_the_lock_a_live_run_holds(tmp_path):
+    import fcntl
+
+    from snake_mj.recording.sinks import lock_path
+
+    done = tmp_path / "done.rrd"
+    assert main(["--duration", "0.2", "--save", str(done), "--quiet"]) == 0
+    target = tmp_path / "run.rrd"
+    (tmp_path / "run.partial-4242.rrd").write_bytes(done.read_bytes())
+    with open(lock_path(target), "w") as held:
+        held.write("4242\n")
+        held.flush()
+        fcntl.flock(held, fcntl.LOCK_EX)          # this process plays the live run, pid 4242 its partial
+        with pytest.raises(FileNotFoundError, match="still writing"):
+            rrd.recover(target)
+        assert lock_path(target).exists()

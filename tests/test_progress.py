@@ -24,3 +24,15 @@ def test_disabled_without_a_log_interval_writes_nothing(capsys):
     bar(1, 2)
     bar.close()
     assert capsys.readouterr().err == ""
+
+
+def test_the_run_bar_says_the_eta_at_the_real_time_factor_so_far(capsys):
+    from snake_mj.progress import ProgressBar
+
+    bar = ProgressBar(enabled=True)
+    bar.start -= 10.0                          # 10 s of wall time for 50 simulated seconds: 5x real time
+    bar(50.0, 200.0)
+    line = capsys.readouterr().err
+    assert "5.0x real time" in line and "ETA 30s" in line    # 150 s left at 5x
+    bar(200.0, 200.0)
+    assert "ETA 0s" in capsys.readouterr().err

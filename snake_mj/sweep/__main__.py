@@ -109,7 +109,7 @@ def _plan(spec) -> str:
     lines = [f"{len(spec.runs)} runs" + (f" ({spec.duplicates} duplicates dropped)" if spec.duplicates else "")
              + f", code {spec.code}, plan {spec.digest()}"]
     for i, (axis, kind) in enumerate(zip(spec.axes, spec.axis_types)):
-        values = sorted({r.values[i] for r in spec.runs})
+        values = list(dict.fromkeys(r.values[i] for r in spec.runs))     # in the spec's order
         shown = ", ".join(map(repr, values[:6])) + (", ..." if len(values) > 6 else "")
         lines.append(f"  {axis} ({kind}, {len(values)} values): {shown}")
     lines.append(f"  options: {spec.options()}, trajectory_every {spec.trajectory_every}, "

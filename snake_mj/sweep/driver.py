@@ -42,7 +42,9 @@ class SweepFailed(RuntimeError):
 class SweepSummary:
     """What a session did: ``planned`` runs in the spec, ``done_before`` already in OUT when it started,
     ``ran`` by this session, ``statuses`` of every row in OUT now, ``wall`` seconds from the engine's
-    start to the end, ``interrupted`` the signal that stopped it (or None)."""
+    start to the end, of which ``startup`` seconds starting the engine (an embedded Dask cluster takes
+    seconds; the rate is over the rest, as the progress bar's is), ``interrupted`` the signal that stopped
+    it (or None)."""
 
     out: Path
     planned: int
@@ -54,18 +56,21 @@ class SweepSummary:
     chunk_size: int
     duplicates: int = 0
     interrupted: str | None = None
+    startup: float = 0.0
 
     @property
     def done(self) -> int:
         return sum(self.statuses.values())
 
     def text(self) -> str:
-        rate = self.ran / self.wall if self.wall > 0 else math.nan
+        running = self.wall - self.startup
+        rate = self.ran / running if running > 0 else math.nan
         head = (f"interrupted ({self.interrupted}): " if self.interrupted else "") + \
             f"{self.done} of {self.planned} runs done in {self.out / 'runs'}"
+        started = f" after {self.startup:.1f} s starting it" if self.startup >= 0.05 else ""
         lines = [head,
-                 f"  this session: {self.ran} runs in {self.wall:.1f} s ({rate:.3g} runs/s) on {self.engine}, "
-                 f"chunks of {self.chunk_size}; {self.done_before} were done before",
+                 f"  this session: {self.ran} runs in {running:.1f} s ({rate:.3g} runs/s) on {self.engine}"
+                 f"{started}, chunks of {self.chunk_size}; {self.done_before} were done before",
                  "  status: " + ", ".join(f"{k} {v}" for k, v in sorted(self.statuses.items()))]
         if self.duplicates:
             lines.append(f"  {self.duplicates} runs of the spec repeat an earlier run's scenario and were "
@@ -114,11 +119,12 @@ def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | Non
         pending = [r for r in spec.runs if r.run_id not in done]
         if own_engine and pending:   # a finished sweep starts no engine (a Dask cluster takes seconds)
             engine = make_engine(kind, workers, scheduler)
+        startup = time.perf_counter() - start
         capacity = engine.capacity() if engine is not None else 1
         size = chunk_size or spec.chunk_size or auto_chunk_size(len(pending), capacity)
         summary = SweepSummary(store.path, len(spec.runs), len(done), 0, {}, 0.0,
                                engine.describe() if engine is not None else "no engine (nothing to run)", size,
-                               spec.duplicates)
+                               spec.duplicates, startup=startup)
         if progress is not None:
             progress(len(done), len(spec.runs))
         try:

@@ -1,0 +1,53 @@
+"""Sweep details a researcher meets every day (issue 20): a finished sweep resumed starts nothing, the
+summary's rate is the bar's, the dry run lists an axis in the spec's order."""
+
+import re
+import time
+
+import pytest
+
+from snake_mj.sweep import driver, parse_spec, run_sweep
+from snake_mj.sweep.__main__ import main as sweep_main
+
+from .test_sweep_waves import InlineEngine
+
+SPEC = """
+[base]
+duration = 0.2
+friction = "actuators"
+[grid]
+c_n = [10.0, 20.0]
+"""
+
+
+def test_resuming_a_finished_sweep_starts_no_engine(tmp_path, monkeypatch):
+    made = []
+    monkeypatch.setattr(driver, "make_engine", lambda *a, **k: made.append(a) or InlineEngine())
+    first = run_sweep(parse_spec(SPEC), tmp_path / "out", engine="local")
+    assert first.ran == 2 and len(made) == 1
+    again = run_sweep(parse_spec(SPEC), tmp_path / "out", engine="local")
+    assert again.ran == 0 and again.done == 2 and len(made) == 1         # no second engine
+    assert "nothing to run" in again.text()
+
+
+def test_the_summary_rate_leaves_out_the_engine_start_as_the_bar_does(tmp_path, monkeypatch):
+    def slow_engine(*args, **kwargs):
+        time.sleep(0.5)           # an engine that takes its time to start (a Dask cluster: ~11 s)
+        return InlineEngine()
+
+    monkeypatch.setattr(driver, "make_engine", slow_engine)
+    summary = run_sweep(parse_spec(SPEC), tmp_path / "out", engine="local")
+    assert summary.startup >= 0.5 and summary.wall > summary.startup
+    line = summary.text().splitlines()[1]
+    seconds, rate = map(float, re.search(r"2 runs in ([\d.]+) s \(([\d.e+-]+) runs/s\)", line).groups())
+    assert rate == pytest.approx(2 / (summary.wall - summary.startup), rel=0.05)
+    assert "starting it" in line and seconds < summary.wall
+
+
+def test_the_dry_run_lists_an_axis_in_the_specs_order(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('[base]\nduration = 0.2\n[grid]\nheading_law = ["zero", "pd", "cascaded"]\n'
+                    'c_n = [20.0, 5.0, 10.0]\n')
+    assert sweep_main([str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "'zero', 'pd', 'cascaded'" in out and "20.0, 5.0, 10.0" in out
