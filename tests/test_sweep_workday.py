@@ -51,3 +51,18 @@ def test_the_dry_run_lists_an_axis_in_the_specs_order(tmp_path, capsys):
     assert sweep_main([str(spec), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "'zero', 'pd', 'cascaded'" in out and "20.0, 5.0, 10.0" in out
+
+
+def test_the_example_sweeps_warning_is_a_note_not_a_raw_warning(recwarn, capsys):
+    from pathlib import Path
+
+    from snake_mj.sweep import load_spec
+
+    path = Path(__file__).resolve().parent.parent / "examples" / "sweeps" / "speed_alpha_friction.toml"
+    spec = load_spec(path)
+    assert not [w for w in recwarn if issubclass(w.category, UserWarning)]
+    (note,) = spec.notes                      # c_n = c_t = 1: the snake cannot move (a point of the map)
+    assert note.startswith("8 of 72 runs (the first: alpha = 0.1, c_n = 1.0): c_t = 1 >= c_n = 1")
+    assert sweep_main([str(path), "--out", "unused", "--dry-run"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("python -m snake_mj.sweep: note: 8 of 72 runs")

@@ -70,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             check_int("--workers", args.workers, 1)
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {args.spec}: {exc}\n")
+    for note in spec.notes:     # one line each (e.g. runs where the friction ratio lets the snake not move)
+        print(f"{parser.prog}: note: {note}", file=sys.stderr)
     if args.dry_run:
         print(_plan(spec))
         return EXIT_OK

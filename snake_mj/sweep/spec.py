@@ -46,6 +46,7 @@ import json
 import math
 import re
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,9 @@ class Spec:
         code: the code version in every run id (``snake_mj.sweep.worker.code_version``).
         duplicates: runs dropped because their scenario equals an earlier run's.
         text: the spec file's text, kept in the output directory.
+        notes: the warnings building the runs' scenarios gave (e.g. a friction ratio c_n/c_t <= 1, where
+            the snake cannot move), one line each: how many runs, the first one's axis values, the text.
+            Collected instead of shown (the command line prints them as ``note:`` lines).
     """
 
     base: dict
@@ -98,6 +102,7 @@ class Spec:
     code: str = ""
     duplicates: int = 0
     text: str = dataclasses.field(default="", repr=False)
+    notes: tuple[str, ...] = ()
 
     def mapping(self, run: Run) -> dict:
         """The one mapping handed to ``Scenario.from_dict`` for ``run``."""
@@ -198,18 +203,26 @@ def parse_spec(text: str, code: str | None = None, source: str = "spec") -> Spec
         code = code_version()
     spec = Spec(base=base, axes=tuple(axes), runs=(), axis_types=types, code=code, text=text, **options)
     runs, seen, duplicates = [], set(), 0
+    noted: dict[str, list] = {}      # warning text -> [runs, the first run's axis values]
     for i, v in enumerate(values):
         try:
-            scenario = Scenario.from_dict(merge(base, tuple(axes), v))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                scenario = Scenario.from_dict(merge(base, tuple(axes), v))
         except ParameterError as exc:
             raise _run_error(exc, base, tuple(axes), v, where, i) from None
+        for w in caught:
+            noted.setdefault(str(w.message), [0, v])[0] += 1
         rid = run_id(scenario, spec.options(), code)
         if rid in seen:
             duplicates += 1
             continue
         seen.add(rid)
         runs.append(Run(len(runs), rid, v))
-    return dataclasses.replace(spec, runs=tuple(runs), duplicates=duplicates)
+    notes = tuple(f"{n} of {len(values)} runs (the first: "
+                  f"{', '.join(f'{a} = {x!r}' for a, x in zip(axes, first)) or 'the base'}): {text}"
+                  for text, (n, first) in noted.items())
+    return dataclasses.replace(spec, runs=tuple(runs), duplicates=duplicates, notes=notes)
 
 
 #: the tail Scenario.from_dict adds to the accepted range: where the value came from

@@ -25,6 +25,7 @@ import json
 import os
 import socket
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -154,7 +155,9 @@ def _simulate(mapping: dict, options: dict):
     from snake_mj.run import summarize
     from snake_mj.scenario import Scenario
 
-    scenario = Scenario.from_dict(mapping)
+    with warnings.catch_warnings():   # what building the scenario warns of is in the spec's notes
+        warnings.simplefilter("ignore", UserWarning)
+        scenario = Scenario.from_dict(mapping)
     traj = scenario.simulate(sample_every=options["sample_every"],
                              controller_backend=options["controller_backend"])
     return traj, scenario, summarize(traj, scenario.duration, scenario.make_path())
