@@ -194,3 +194,29 @@ def test_recover_leaves_the_lock_a_live_run_holds(tmp_path):
         with pytest.raises(FileNotFoundError, match="still writing"):
             rrd.recover(target)
         assert lock_path(target).exists()
+
+
+# -- the other commands' terminal output --------------------------------------------------------------
+def test_the_quick_benchmark_says_why_a_target_is_not_evaluated(monkeypatch, tmp_path, capsys):
+    from snake_mj.benchmark import __main__ as bench
+    from snake_mj.benchmark.targets import evaluate_targets
+
+    targets = evaluate_targets([], 10.0)
+    monkeypatch.setattr(bench, "run_benchmark", lambda *a, **k: {"targets": targets, "runs": 0,
+                                                                  "wall_time": 0.0, "workers": 1})
+    assert bench.main(["--out", str(tmp_path), "--quick"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("target ")]
+    assert len(lines) == len(targets) == 4
+    for line in lines:
+        assert "not run: not run" not in line
+        assert line.endswith("not evaluated: its runs are not in this benchmark (--quick leaves them out)")
+
+
+def test_the_quick_reproduction_puts_a_caveat_over_its_verdicts():
+    from snake_mj.reproduce.cli import QUICK_CAVEAT, verdict_lines
+
+    res = {"quick": True, "verdicts": {"objectives": "does not hold", "theorem_ii": "holds"}}
+    lines = verdict_lines(res).splitlines()
+    assert lines[0] == QUICK_CAVEAT and "short runs" in lines[0]
+    assert lines[1].split() == ["objectives", "does", "not", "hold", "(quick)"]
+    assert verdict_lines({"quick": False, "verdicts": {"objectives": "holds"}}).split() == ["objectives", "holds"]

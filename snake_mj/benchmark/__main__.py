@@ -48,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
         write_doc(data, args.doc, args.out)
     if not args.quiet:
         for name, t in data["targets"].items():
-            print(f"target {name}: {t['measured']}: " + {True: "met", False: "not met", None: "not run"}[t["met"]])
+            print(f"target {name}: " + (f"not evaluated: {t['measured']}" if t["met"] is None else
+                                        f"{t['measured']}: " + ("met" if t["met"] else "not met")))
         print(f"{data['runs']} runs in {data['wall_time']:.0f} s on {data['workers']} workers")
     return EXIT_OK
 

@@ -40,6 +40,10 @@ def _find(records, **keys):
     return out[0] if out else None
 
 
+#: what a target's "measured" says when the runs it needs are not in the set (the --quick version)
+NOT_RUN = "its runs are not in this benchmark (--quick leaves them out)"
+
+
 def evaluate_targets(records: list[dict], duration: float) -> dict:
     """{target: {"criterion", "measured" (words), "values", "met" (True, False or None: not run)}}."""
     out = {}
@@ -48,7 +52,7 @@ def evaluate_targets(records: list[dict], duration: float) -> dict:
         rows = [r for r in records if r["path"] == path and r["case"] == "nominal" and r["status"] == "completed"
                 and r[lq] is not None]
         if not rows:
-            out[path] = {"criterion": TARGETS[path], "measured": "not run", "values": {}, "met": None}
+            out[path] = {"criterion": TARGETS[path], "measured": NOT_RUN, "values": {}, "met": None}
             continue
         best = min(rows, key=lambda r: r[lq])
         out[path] = {"criterion": TARGETS[path],
@@ -57,7 +61,7 @@ def evaluate_targets(records: list[dict], duration: float) -> dict:
     ilos = _find(records, path="straight", case="incline", law="ilos-pd")
     los = _find(records, path="straight", case="incline", law="lookahead-pd")
     if ilos is None or los is None or ilos[lq] is None or los[lq] is None:
-        out["incline"] = {"criterion": TARGETS["incline"], "measured": "not run", "values": {}, "met": None}
+        out["incline"] = {"criterion": TARGETS["incline"], "measured": NOT_RUN, "values": {}, "met": None}
     else:
         out["incline"] = {"criterion": TARGETS["incline"],
                           "measured": f"ilos-pd {ilos[lq] * 1000:.3g} mm, lookahead-pd {los[lq] * 1000:.3g} mm",
@@ -76,7 +80,7 @@ def evaluate_targets(records: list[dict], duration: float) -> dict:
         parts.append(f"{path}: |e| < 5 cm from t = {t5:.3g} s, mean {r[lq] * 1000:.3g} mm" if t5 is not None
                      else f"{path}: never within 5 cm ({r['status']})")
         met = met and ok if met is not None else None
-    out["cascaded"] = {"criterion": TARGETS["cascaded"], "measured": "; ".join(parts) or "not run",
+    out["cascaded"] = {"criterion": TARGETS["cascaded"], "measured": "; ".join(parts) or NOT_RUN,
                        "values": values, "met": met}
     return out
 

@@ -75,6 +75,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"simulation {sim_wall:.1f} s, total {total:.1f} s wall; wrote {out}/results.json, "
           f"{len(FIGURES)} figures" + ("" if args.no_rrd else f", {len(runs)} recordings")
           + (f" and {args.doc}" if args.doc else ""))
-    for claim, verdict in res["verdicts"].items():
-        print(f"  {claim:<18} {verdict}")
+    print(verdict_lines(res))
     return 0
+
+
+#: the terminal's caveat on the verdicts of a --quick run (the document has its own, render.py)
+QUICK_CAVEAT = ("quick mode: short runs, not the paper's 200 s; a claim about how a run ends (e.g. the default "
+                "law meeting (26)-(27)) may not hold here only because the runs are short. Run without "
+                "--quick for the reproduction's verdicts:")
+
+
+def verdict_lines(res: dict) -> str:
+    """The verdicts, one line per claim, under the quick-mode caveat if the runs were short."""
+    lines = [QUICK_CAVEAT] if res.get("quick") else []
+    lines += [f"  {claim:<18} {verdict}" + (" (quick)" if res.get("quick") else "")
+              for claim, verdict in res["verdicts"].items()]
+    return "\n".join(lines)
