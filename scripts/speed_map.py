@@ -8,8 +8,11 @@ Reads ``OUT/runs`` (``python -m snake_mj.sweep``). Each cell is the mean of ``me
 along the path over the run, ``snake_mj.metrics``) over the completed runs with those two axis values;
 a cell with no completed run is grey. With the model (default), a second panel shows the averaged
 model's prediction for the same runs, scaled by one factor so that it matches the simulation at the
-cell of the smallest predicted speed (smallest amplitude, least anisotropy: where averaging is most
-valid), and a third the ratio simulation / scaled model: 1 where the averaged model's shape holds.
+cell of the smallest positive predicted speed whose simulated speed is positive too (smallest amplitude,
+least anisotropy: where averaging is most valid), and a third the ratio simulation / scaled model: 1
+where the averaged model's shape holds. Where no cell has both speeds positive (a path the snake does
+not progress along) the model is left out, saying so. An axis of text (a law, a path) keeps the spec's
+order.
 
 The averaged model. First-order averaging of the control-oriented model of Liljebäck et al. (its
 forward-velocity equation, book eq. 6.35: v_t' = -(c_t/m) v_t + (2 c_p/(N m)) v_n e^T phi
@@ -61,10 +64,34 @@ def _model_inputs(scenario):
     return p.n_links, p.link_half_length, p.c_t, p.c_n, g.alpha, g.omega, g.delta
 
 
+def _axis_values(rows: list[dict], axis: str) -> list:
+    """The axis's values: sorted if numbers, else (text: a law, a path) in the order of the rows."""
+    values = list(dict.fromkeys(r[axis] for r in rows))
+    return sorted(values) if all(isinstance(v, (int, float)) for v in values) else values
+
+
+def label(value) -> str:
+    """A tick label: a number to 3 significant digits, anything else as it is."""
+    return f"{value:.3g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+
+def model_scale(sim: np.ndarray, model: np.ndarray):
+    """The one factor that scales the model onto the simulation, and its cell: at the cell of the
+    smallest positive predicted speed whose simulated speed is positive too (where averaging is most
+    valid). ``(scale, i, j)``, or ``None`` when no cell has both positive (e.g. a path the snake does not
+    progress along): the model's shape is then not compared, rather than scaled by a negative factor."""
+    ok = np.isfinite(sim) & np.isfinite(model) & (model > 0) & (sim > 0)
+    if not ok.any():
+        return None
+    i, j = np.unravel_index(np.argmin(np.where(ok, model, np.inf)), model.shape)
+    return float(sim[i, j] / model[i, j]), int(i), int(j)
+
+
 def grid(rows: list[dict], x: str, y: str, value) -> tuple[list, list, np.ndarray]:
-    """Sorted values of x and y, and the mean of ``value(row)`` over the completed rows of each cell."""
-    xs = sorted({r[x] for r in rows})
-    ys = sorted({r[y] for r in rows})
+    """The values of x and y (sorted numbers, or text in the rows' order), and the mean of ``value(row)``
+    over the completed rows of each cell."""
+    xs = _axis_values(rows, x)
+    ys = _axis_values(rows, y)
     total = np.zeros((len(ys), len(xs)))
     count = np.zeros((len(ys), len(xs)))
     for r in rows:
@@ -114,16 +141,18 @@ def main(argv=None) -> int:
         for r in spec.runs:
             model_of[r.index] = averaged_speed(*_model_inputs(Scenario.from_dict(spec.mapping(r))))
         _, _, model = grid(rows, x, y, lambda r: model_of[r["run_index"]])
-        ok = np.isfinite(sim) & np.isfinite(model) & (np.abs(model) > 0)
-        # the one scale: at the cell of the smallest predicted speed, where averaging is most valid
-        # (smallest amplitude, least anisotropy)
-        i, j = np.unravel_index(np.argmin(np.where(ok, np.abs(model), np.inf)), model.shape)
-        scale = float(sim[i, j] / model[i, j])
-        fitted = scale * model
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(ok, sim / fitted, np.nan)
-        fit_text = (f"model scaled by {scale:.4g} to match at {x} = {xs[j]:.3g}, {y} = {ys[i]:.3g}; "
-                    f"simulation / model from {np.nanmin(ratio):.2f} to {np.nanmax(ratio):.2f}")
+        fit = model_scale(sim, model)
+        if fit is None:
+            print("the averaged model is not compared: no cell where both the simulated and the predicted "
+                  "mean speed are positive (the model is of forward speed along a straight line)")
+        else:
+            scale, i, j = fit
+            fitted = scale * model
+            ok = np.isfinite(sim) & np.isfinite(model) & (model != 0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = np.where(ok, sim / fitted, np.nan)
+            fit_text = (f"model scaled by {scale:.4g} to match at {x} = {label(xs[j])}, {y} = {label(ys[i])}; "
+                        f"simulation / model from {np.nanmin(ratio):.2f} to {np.nanmax(ratio):.2f}")
 
     speed_panels = [("simulation (MuJoCo): mean forward speed", sim)]
     if fit_text:
@@ -136,8 +165,8 @@ def main(argv=None) -> int:
 
     def draw(ax, title, values, cmap, lo, hi, fmt):
         im = ax.imshow(values, origin="lower", cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
-        ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
-        ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
+        ax.set_xticks(range(len(xs)), [label(v) for v in xs])
+        ax.set_yticks(range(len(ys)), [label(v) for v in ys])
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         ax.set_title(title, fontsize=10)

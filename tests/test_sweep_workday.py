@@ -66,3 +66,49 @@ def test_the_example_sweeps_warning_is_a_note_not_a_raw_warning(recwarn, capsys)
     assert sweep_main([str(path), "--out", "unused", "--dry-run"]) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("python -m snake_mj.sweep: note: 8 of 72 runs")
+
+
+def _speed_map():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "speed_map.py"
+    spec = importlib.util.spec_from_file_location("speed_map_workday", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_speed_map_scale_is_never_negative():
+    import numpy as np
+
+    sm = _speed_map()
+    # the slope path: the snake's mean progress is negative where the model's speed is smallest
+    sim = np.array([[-0.01, 0.02], [0.03, 0.04]])
+    model = np.array([[0.1, 0.2], [0.3, 0.4]])
+    scale, i, j = sm.model_scale(sim, model)
+    assert scale > 0 and (i, j) == (0, 1) and scale == pytest.approx(0.1)
+    assert sm.model_scale(-np.abs(sim), model) is None
+    assert sm.model_scale(sim, np.zeros_like(model)) is None
+
+
+def test_the_speed_map_draws_a_text_axis_in_the_specs_order(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    monkeypatch.setattr(driver, "make_engine", lambda *a, **k: InlineEngine())
+    spec = parse_spec('[base]\nduration = 0.5\nfriction = "actuators"\n[grid]\n'
+                      'heading_law = ["zero", "pd"]\nc_n = [10.0, 20.0]\n')
+    out = tmp_path / "out"
+    run_sweep(spec, out, engine="local")
+    png = tmp_path / "map.png"
+    r = subprocess.run([sys.executable, str(root / "scripts" / "speed_map.py"), str(out), str(png)],
+                       capture_output=True, text=True, timeout=300, cwd=root)
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
+    assert _speed_map().grid([{"h": "zero", "c": 1.0, "status": "completed", "v": 1.0},
+                              {"h": "pd", "c": 1.0, "status": "completed", "v": 2.0}],
+                             "h", "c", lambda r: r["v"])[0] == ["zero", "pd"]
