@@ -100,7 +100,7 @@ def test_the_signal_entities_come_from_the_schema():
     assert [s.name for s in entities[HEADING]] == ["heading", "theta_d"]      # SIGNALS order
     assert set(SIGNAL_ENTITIES) == {s.entity for s in SIGNALS if s.entity} | {JOINT_ERROR}
     names = series_names(N)
-    assert names[HEADING] == ["θ̄", "θ_d"] and names["signals/joints/q"] == ["q_1", "q_2", "q_3"]
+    assert names[HEADING] == ["θ̅", "θ_d"] and names["signals/joints/q"] == ["q_1", "q_2", "q_3"]
     assert names[JOINT_ERROR] == ["q̃_1", "q̃_2", "q̃_3"]
 
 

@@ -21,18 +21,36 @@ from snake_mj.recording.geometry import check_polyline, scene_box
 
 __all__ = ["FIGURES", "default_blueprint"]
 
-#: the plots: title -> entities (the paper's figures first)
+#: the plots: title -> entities (the paper's figures first). θ̄ is written θ̅ (``contract.VIEWER_LABELS``)
 FIGURES = {
     "Fig. 3 joints q, q_ref [rad]": (JOINT_Q, JOINT_Q_REF),
-    "Fig. 3 joint errors q̃ = q_ref − q [rad]": (JOINT_ERROR,),
-    "Fig. 4 heading θ̄, θ_d [rad]": (HEADING,),
-    "Fig. 5 heading error θ̃ [rad]": (HEADING_ERROR,),
+    "Fig. 3 q̃ = q_ref − q [rad]": (JOINT_ERROR,),
+    "Fig. 4 heading θ̅, θ_d [rad]": (HEADING,),
+    "Fig. 5 heading error [rad]": (HEADING_ERROR,),
     "Fig. 6 CM p_x, p_y [m]": (CM,),
     "Fig. 6 cross-track error e [m]": (CROSS_TRACK,),
     "Offset φ0 [rad]": (PHI0,),
     "Joint torques τ [N m]": (TORQUE,),
     "Σβ (eq. 22b) [-]": (SUM_BETA,),
 }
+#: where each plot's legend sits: away from the start-up transient (the left edge) and from where the
+#: curves settle in the paper's runs (an error settles at 0, a heading at θ_d); the rest right top
+_CORNER = rrb.components.Corner2D
+LEGENDS = {
+    "Fig. 3 q̃ = q_ref − q [rad]": _CORNER.RightBottom,
+    "Fig. 4 heading θ̅, θ_d [rad]": _CORNER.RightBottom,
+    "Offset φ0 [rad]": _CORNER.RightBottom,
+}
+#: the longest plot title that the 3-column grid shows whole in a 1600 px wide window (measured in the
+#: web viewer: "Fig. 6 cross-track error e [m]", 30 characters, whole; the earlier 39-character Fig. 3
+#: error title cut after 29)
+MAX_TITLE = 30
+
+
+#: the whole-path camera's height over the scene box's larger side: the view is about 0.7 times as wide
+#: as it is tall in the default layout, and shows about 0.7 times its height across at vertical field of
+#: view 55 degrees, so the box fits across it with a margin (1.2 clipped the 200 s circle's sides)
+WHOLE_VIEW_HEIGHT = 1.6
 
 
 def _eye(centre, height: float) -> rrb.archetypes.EyeControls3D:
@@ -62,14 +80,14 @@ def default_blueprint(path_polylines=None, snake_length: float = 1.12) -> rrb.Bl
     extent = float(max(hi - lo))
     whole = rrb.Spatial3DView(
         origin=WORLD, name="World: the whole path (top view)",
-        eye_controls=_eye(0.5 * (lo + hi), max(1.5, 1.2 * extent + 0.5)), line_grid=False,
+        eye_controls=_eye(0.5 * (lo + hi), max(1.5, WHOLE_VIEW_HEIGHT * extent + 1.0)), line_grid=False,
         overrides={CM_TRAIL: rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                                    end=rrb.TimeRangeBoundary.cursor_relative())},
     )
     # The follow view's origin is the frame that moves with the CM: the snake stays in the middle and
     # the world (path, grid, trail) moves under it.
     follow = rrb.Spatial3DView(
-        origin=FOLLOW, contents=[f"+ /{WORLD}/**"], name="Follow the CM: θ̄ green, θ_d blue",
+        origin=FOLLOW, contents=[f"+ /{WORLD}/**"], name="Follow the CM: θ̅ green, θ_d blue",
         eye_controls=_eye((0.0, 0.0), 1.9 * snake_length + 0.3), line_grid=False,
         overrides={CM_TRAIL: rrb.VisibleTimeRanges(timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                                    end=rrb.TimeRangeBoundary.cursor_relative())},
@@ -82,7 +100,8 @@ def default_blueprint(path_polylines=None, snake_length: float = 1.12) -> rrb.Bl
 
     def plot(name: str, entities) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin="/", contents=[f"+ /{e}" for e in entities], name=name,
-                                  axis_x=whole_run, interaction=points)
+                                  axis_x=whole_run, interaction=points,
+                                  plot_legend=rrb.PlotLegend(LEGENDS.get(name, _CORNER.RightTop)))
 
     placed = {e for entities in FIGURES.values() for e in entities}
     extra = [e for e in list(signal_entities()) + list(derived_entities()) if e not in placed]

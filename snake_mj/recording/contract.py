@@ -96,14 +96,28 @@ class EntityColumns:
     labels: tuple[str, ...]
 
 
+#: labels as the viewer can draw them. Rerun 0.41's font drops a combining macron or tilde over θ
+#: (θ̄, θ̃ show as a bare θ; measured in the web viewer, while q̃ shows its tilde): θ̄ is written with the
+#: combining overline, which it draws, and θ̃ by its definition θ_d − θ̄ (eq. 33)
+VIEWER_LABELS = {"θ̄": "θ̅", "θ̃": "θ_d − θ̅"}
+
+
+def viewer_text(text: str) -> str:
+    """``text`` with the glyphs of ``VIEWER_LABELS`` replaced."""
+    for paper, shown in VIEWER_LABELS.items():
+        text = text.replace(paper, shown)
+    return text
+
+
 def entity_columns(n_links: int, layout=None) -> tuple[EntityColumns, ...]:
-    """The signal entities for N = ``n_links``, each with its table columns and series labels."""
+    """The signal entities for N = ``n_links``, each with its table columns and series labels (as the
+    viewer draws them, ``viewer_text``)."""
     layout = _signals.SIGNALS if layout is None else layout
     offsets = layout.offsets(n_links)
     out = []
     for entity, sigs in signal_entities(layout).items():
         cols = np.concatenate([np.arange(*offsets[s.name]) for s in sigs])
-        labels = tuple(label for s in sigs for label in s.labels(n_links))
+        labels = tuple(viewer_text(label) for s in sigs for label in s.labels(n_links))
         out.append(EntityColumns(entity, tuple(s.name for s in sigs), cols, labels))
     return tuple(out)
 

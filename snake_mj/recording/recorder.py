@@ -75,9 +75,19 @@ def scenario_blueprint(scenarios) -> rr.blueprint.Blueprint:
     whole-path view covers every path, the follow view fits the longest snake. Hand it to each
     ``Recorder.for_scenario(..., blueprint=bp)`` so that the recordings open side by side with one layout."""
     scenarios = list(scenarios)
-    polys = [sc.path_polyline() for sc in scenarios]
+    polys = [p for sc in scenarios for p in scene_polylines(sc)]
     length = max([2 * sc.link_half_length * sc.n_links for sc in scenarios] or [1.12])
     return default_blueprint(polys, snake_length=length)
+
+
+def scene_polylines(scenario) -> list[np.ndarray]:
+    """What the whole-path view must show of a run of ``scenario``: its path, and the snake where it
+    starts (the initial error may put it outside the path's box, e.g. off a circle)."""
+    state = scenario.initial_state()
+    half = scenario.link_half_length * scenario.n_links
+    e = np.array([np.cos(state.heading), np.sin(state.heading)])
+    start = np.array([state.cm - half * e, state.cm + half * e])
+    return [scenario.path_polyline(), start]
 
 
 class Recorder:
@@ -211,7 +221,11 @@ class Recorder:
         path, and its parameters in ``run/parameters``. ``kwargs`` go to ``Recorder`` (``save``, ``spawn``,
         ``recording_name``, ``blueprint``, ``geometry_every``, ...)."""
         params = scenario.params()
-        kwargs.setdefault("path_polyline", scenario.path_polyline())
+        scene = scene_polylines(scenario)
+        kwargs.setdefault("path_polyline", scene[0])
+        if kwargs.get("blueprint") is None:
+            kwargs["blueprint"] = default_blueprint(scene, snake_length=2.0 * params.link_half_length *
+                                                    params.n_links)
         kwargs.setdefault("parameters", scenario.flat())
         rec = cls(params.n_links, params.link_half_length, params.link_radius, **kwargs)
         parts = ", ".join(f"{kind} {getattr(scenario, kind).describe()}"
