@@ -377,7 +377,8 @@ def _choose_save(args, scenario: Scenario) -> tuple[Path, str | None]:
     free ``NAME-2.rrd``, ``NAME-3.rrd``, ..., saying so."""
     if args.save:
         path = Path(args.save)
-        note = f"--save {path}: replacing the existing file (as asked)" if path.is_file() else None
+        # os.path.isfile: a name the file system refuses is reported by _check_output, not here
+        note = f"--save {path}: replacing the existing file (as asked)" if os.path.isfile(path) else None
         return path, note
     from snake_mj.recording.text import parameters_markdown
 
