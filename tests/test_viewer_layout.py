@@ -76,34 +76,3 @@ def test_a_circle_starts_outside_the_paths_box():
     path = scene_polylines(sc)[0]
     cm = sc.initial_state().cm
     assert np.any(cm < path[:, :2].min(axis=0)) or np.any(cm > path[:, :2].max(axis=0))   # why it matters
-
-
-def _time_range(view):
-    axis = view.properties["TimeAxis"]
-    return axis.view_range.as_arrow_array().to_pylist()[0]
-
-
-def test_the_time_axes_span_the_requested_run_so_a_stop_shows_where_it_was():
-    from snake_mj.recording.blueprint import default_blueprint as bp
-
-    sc = Scenario(heading="paper")                  # stops at t = 0 (README)
-    plots = [v for v in _views(bp(scene_polylines(sc), duration=sc.duration).root_container)
-             if type(v).__name__ == "TimeSeriesView"]
-    assert plots
-    for view in plots:                              # [s] -> ns: -2 % and 102 % of 200 s
-        assert _time_range(view) == {"start": -4_000_000_000, "end": 204_000_000_000}
-    free = bp(scene_polylines(sc))                  # no duration: the data's span (unbounded)
-    assert all(_time_range(v) == {"start": None, "end": None} for v in _views(free.root_container)
-               if type(v).__name__ == "TimeSeriesView")
-    with pytest.raises(Exception, match="duration"):
-        bp(scene_polylines(sc), duration=0.0)
-
-
-def test_a_scenarios_recorder_uses_its_duration(tmp_path):
-    from snake_mj.recording import Recorder
-
-    sc = Scenario(duration=7.0)
-    with Recorder.for_scenario(sc, save=tmp_path / "r.rrd") as rec:
-        plots = [v for v in _views(rec.blueprint.root_container) if type(v).__name__ == "TimeSeriesView"]
-        assert _time_range(plots[0]) == {"start": -140_000_000, "end": 7_140_000_000}
-        rec.log_outcome(sc.simulate(recorder=rec, sample_every=100))

@@ -51,8 +51,6 @@ MAX_TITLE = 30
 #: as it is tall in the default layout, and shows about 0.7 times its height across at vertical field of
 #: view 55 degrees, so the box fits across it with a margin (1.2 clipped the 200 s circle's sides)
 WHOLE_VIEW_HEIGHT = 1.6
-#: the plots' time axes span the requested duration and this fraction of it on either side
-TIME_MARGIN = 0.02
 
 
 def _eye(centre, height: float) -> rrb.archetypes.EyeControls3D:
@@ -65,8 +63,7 @@ def _eye(centre, height: float) -> rrb.archetypes.EyeControls3D:
     )
 
 
-def default_blueprint(path_polylines=None, snake_length: float = 1.12,
-                      duration: float | None = None) -> rrb.Blueprint:
+def default_blueprint(path_polylines=None, snake_length: float = 1.12) -> rrb.Blueprint:
     """The layout of the module docstring.
 
     Args:
@@ -74,10 +71,6 @@ def default_blueprint(path_polylines=None, snake_length: float = 1.12,
             whole-path view is fitted to their bounding box. Give the recordings of one benchmark or
             sweep the same list, so that they share one layout.
         snake_length: 2 l N of the longest snake [m]; the follow view spans about three of it.
-        duration: the run's requested duration [s]: the plots' time axes span it (with a 2 % margin)
-            whatever was simulated, so that a run that stopped early shows where it stopped within the
-            run it was asked to be (a run stopped at t = 0 otherwise gets an axis of ±1 ns with its one
-            sample under the time cursor). None: the axes span the data.
     """
     if path_polylines is None or (hasattr(path_polylines, "ndim") and path_polylines.ndim == 2):
         path_polylines = [path_polylines]
@@ -102,14 +95,8 @@ def default_blueprint(path_polylines=None, snake_length: float = 1.12,
     # markers at the samples where a line is not aggregated: a run that stopped after one sample still
     # shows its point (a long run's plots are aggregated and draw no markers)
     points = rrb.PlotInteraction(points_display="Always")
-    if duration is None:
-        whole_run = rrb.TimeAxis(view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
-                                                         end=rrb.TimeRangeBoundary.infinite()))
-    else:
-        span = check_positive("duration", duration)
-        whole_run = rrb.TimeAxis(view_range=rr.TimeRange(
-            start=rrb.TimeRangeBoundary.absolute(seconds=-TIME_MARGIN * span),
-            end=rrb.TimeRangeBoundary.absolute(seconds=(1.0 + TIME_MARGIN) * span)))
+    whole_run = rrb.TimeAxis(view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                     end=rrb.TimeRangeBoundary.infinite()))
 
     def plot(name: str, entities) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin="/", contents=[f"+ /{e}" for e in entities], name=name,

@@ -77,8 +77,7 @@ def scenario_blueprint(scenarios) -> rr.blueprint.Blueprint:
     scenarios = list(scenarios)
     polys = [p for sc in scenarios for p in scene_polylines(sc)]
     length = max([2 * sc.link_half_length * sc.n_links for sc in scenarios] or [1.12])
-    durations = {sc.duration for sc in scenarios}
-    return default_blueprint(polys, snake_length=length, duration=durations.pop() if len(durations) == 1 else None)
+    return default_blueprint(polys, snake_length=length)
 
 
 def scene_polylines(scenario) -> list[np.ndarray]:
@@ -226,7 +225,7 @@ class Recorder:
         kwargs.setdefault("path_polyline", scene[0])
         if kwargs.get("blueprint") is None:
             kwargs["blueprint"] = default_blueprint(scene, snake_length=2.0 * params.link_half_length *
-                                                    params.n_links, duration=scenario.duration)
+                                                    params.n_links)
         kwargs.setdefault("parameters", scenario.flat())
         rec = cls(params.n_links, params.link_half_length, params.link_radius, **kwargs)
         parts = ", ".join(f"{kind} {getattr(scenario, kind).describe()}"
