@@ -32,6 +32,9 @@ def test_the_test_extra_alone_brings_what_the_suite_needs():
     # the real-Dask sweeps: `pip install ".[test]"` alone (the README's test command) must bring them
     assert _names(extras["plot"]) <= _names(extras["test"])
     assert _names(extras["distributed"]) <= _names(extras["test"])
+    # the wheel is built without build isolation (offline): the build system's own requirement
+    build = _names(r for r in PYPROJECT["build-system"]["requires"] if r.startswith("setuptools"))
+    assert build <= _names(extras["test"])
 
 
 def _readme_test_command() -> str:
@@ -155,6 +158,9 @@ def test_the_wheel_installed_elsewhere_runs_every_documented_command(tmp_path):
     reached through a .pth file, so that it is quick and offline) into a fresh virtual environment, and
     run the documented commands from a directory outside the repository: what they import must be the
     installed copy, and it must be complete."""
+    from importlib.metadata import version
+
+    assert int(version("setuptools").split(".")[0]) >= 77, "the test extra brings setuptools >= 77"
     wheels, src = tmp_path / "wheels", tmp_path / "src"
     # built from a copy (the controllers link kept a link), so the build leaves nothing in the tree
     shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(
