@@ -220,3 +220,48 @@ def test_the_quick_reproduction_puts_a_caveat_over_its_verdicts():
     assert lines[0] == QUICK_CAVEAT and "short runs" in lines[0]
     assert lines[1].split() == ["objectives", "does", "not", "hold", "(quick)"]
     assert verdict_lines({"quick": False, "verdicts": {"objectives": "holds"}}).split() == ["objectives", "holds"]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_the_documented_headless_viewer_serves_a_recording(tmp_path):
+    """`rerun --web-viewer FILE` (the hint --spawn gives without a display) serves the web viewer over
+    HTTP, headless. That the viewer then draws the recording is tests/test_viewer.py's job."""
+    import time
+    import urllib.request
+
+    from snake_mj.rrd import rerun_executable
+
+    out = tmp_path / "run.rrd"
+    assert main(["--duration", "0.5", "--save", str(out), "--quiet"]) == 0
+    web, grpc = _free_port(), _free_port()
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.Popen([rerun_executable(), "--web-viewer", str(out), "--web-viewer-port", str(web),
+                             "--port", str(grpc), "--bind", "127.0.0.1"], env=env, cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline, page = time.monotonic() + 120.0, None
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5) as r:
+                    page = r.read().decode("utf-8", "replace")
+                break
+            except OSError:
+                time.sleep(0.2)      # polling the port: the server's start has no event to wait on
+        assert page is not None, f"no web viewer on port {web}: exit {proc.poll()}"
+        assert "rerun" in page.lower()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=30)
