@@ -73,7 +73,7 @@ from typing import Any, ClassVar
 from snake_mj.params import ParameterError
 
 __all__ = ["ENTRY_POINT_GROUP", "KINDS", "Param", "Part", "load_plugins", "lookup", "make_part", "param",
-           "parameters", "register", "registered", "registry_view"]
+           "parameters", "plugin_is_file", "register", "registered", "registry_view"]
 
 #: the kinds of parts, with what each decides
 KINDS = MappingProxyType({
@@ -378,19 +378,20 @@ def load_plugins(modules: Iterable[str]) -> list[str]:
     loaded = []
     for module in modules:
         try:
-            if _is_file_path(module):
+            if plugin_is_file(module):
                 _load_file(module)
             else:
                 importlib.import_module(module)
         except Exception as exc:  # noqa: BLE001 - reported with the module's name
-            what = "a Python file that registers parts" if _is_file_path(module) else \
+            what = "a Python file that registers parts" if plugin_is_file(module) else \
                 "an importable module (or a .py file) that registers parts"
             raise ParameterError("plugin", module, f"{what} ({type(exc).__name__}: {exc})") from None
         loaded.append(module)
     return loaded
 
 
-def _is_file_path(plugin: str) -> bool:
+def plugin_is_file(plugin: str) -> bool:
+    """Whether a plugin is named by a file path (``*.py`` or a path with a separator), not a module."""
     return plugin.endswith(".py") or "/" in plugin or os.sep in plugin
 
 

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from snake_mj.metrics import run_metrics
-from snake_mj.controllers.parts import load_plugins, parameters, registered
+from snake_mj.controllers.parts import load_plugins, parameters, plugin_is_file, registered
 from snake_mj import limits
 from snake_mj.metrics import run_metrics
 from snake_mj.params import ParameterError
@@ -241,7 +241,7 @@ def _preload_plugins(argv: list[str] | None) -> None:
 def _plugin_path(plugin: str) -> str:
     """A plugin file's absolute path (the scenario then names the same file from any directory); a
     module name as it is."""
-    return os.path.abspath(plugin) if plugin.endswith(".py") or os.sep in plugin or "/" in plugin else plugin
+    return os.path.abspath(plugin) if plugin_is_file(plugin) else plugin
 
 
 def _scenario(args) -> tuple[Scenario, list[str]]:

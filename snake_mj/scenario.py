@@ -49,7 +49,8 @@ import numpy as np
 from snake_mj.controllers.gait import Gait, JointGains, Serpenoid
 from snake_mj.controllers.guidance import Guidance, Lookahead
 from snake_mj.controllers.heading import HeadingLaw, SaturatedHeadingPD
-from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
+from snake_mj.controllers.parts import (KINDS, Part, load_plugins, lookup, make_part, parameters,
+                                       plugin_is_file)
 from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.controllers.paths import Path, Slope
 from snake_mj import limits
@@ -312,7 +313,7 @@ class Scenario:
         if isinstance(plugins, list):   # a plugin's file path is relative to the file that names it
             here = os.path.dirname(os.path.abspath(path))
             values["plugins"] = [os.path.normpath(os.path.join(here, p)) if isinstance(p, str) and
-                                 (p.endswith(".py") or "/" in p) and not os.path.isabs(p) else p for p in plugins]
+                                 plugin_is_file(p) and not os.path.isabs(p) else p for p in plugins]
         return values
 
     @classmethod
