@@ -18,9 +18,24 @@ SHORT = ["--duration", "0.2", "--quiet", "--record-rate", "100"]
 
 
 def _cli(*args, cwd, env=None, timeout=300):
+    """The command in a new process (for what must not stay in this one: a plugin's registered parts)."""
     env = dict(os.environ if env is None else env, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", "snake_mj.run", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture
+def run_in(monkeypatch, capsys):
+    """``run_in(cwd, *args) -> (exit status, stderr)``: the command in this process, from ``cwd``."""
+    def run(cwd, *args):
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            code = exc.code
+        return code, capsys.readouterr().err
+    return run
 
 
 # -- the default --save names the scenario ---------------------------------------------------------------
@@ -41,49 +56,49 @@ def test_the_default_recording_name_names_the_scenario():
     assert default_save_path(Scenario(duration=10.0)) == default_save_path(Scenario().replace(duration=10.0))
 
 
-def test_comparing_laws_never_replaces_another_laws_recording(tmp_path):
-    # (each run in tmp_path: the default folder runs/ is relative to the working directory)
-    first = _cli("--path", "slope", *SHORT, cwd=tmp_path)
-    second = _cli("--path", "slope", "--heading-law", "cascaded", "--guidance", "ilos", *SHORT, cwd=tmp_path)
-    third = _cli("--path", "slope", "--heading-law", "paper", *SHORT, cwd=tmp_path)
-    assert first.returncode == 0 and second.returncode == 0 and third.returncode == 3, third.stderr
-    files = sorted(p.name for p in (tmp_path / "runs").glob("*.rrd"))
+def test_comparing_laws_never_replaces_another_laws_recording(tmp_path, run_in):
+    # the default folder runs/ is relative to the working directory: tmp_path here
+    assert run_in(tmp_path, "--path", "slope", *SHORT)[0] == 0
+    assert run_in(tmp_path, "--path", "slope", "--heading-law", "cascaded", "--guidance", "ilos", *SHORT)[0] == 0
+    assert run_in(tmp_path, "--path", "slope", "--heading-law", "paper", *SHORT)[0] == 3
+    files = sorted((tmp_path / "runs").glob("*.rrd"))
     assert len(files) == 3, files
-    for f in (tmp_path / "runs").glob("*.rrd"):
+    for f in files:
         assert rrd.verify(f)
     # the same scenario again replaces its own recording, and says so
-    again = _cli("--path", "slope", *SHORT, cwd=tmp_path)
-    assert again.returncode == 0 and "an earlier recording of the same scenario" in again.stderr
+    code, err = run_in(tmp_path, "--path", "slope", *SHORT)
+    assert code == 0 and "an earlier recording of the same scenario" in err
     assert len(list((tmp_path / "runs").glob("*.rrd"))) == 3
 
 
-def test_a_file_of_another_scenario_at_the_default_name_is_kept(tmp_path):
+def test_a_file_of_another_scenario_at_the_default_name_is_kept(tmp_path, run_in):
     target = tmp_path / default_save_path(Scenario(duration=0.2))
     target.parent.mkdir()
     target.write_bytes(b"an older recording, written by something else")
-    r = _cli("--path", "slope", *SHORT, cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    code, err = run_in(tmp_path, "--path", "slope", *SHORT)
+    assert code == 0, err
     assert target.read_bytes() == b"an older recording, written by something else"
     moved = target.with_name(f"{target.stem}-2.rrd")
     assert rrd.verify(moved)
-    assert f"{target.relative_to(tmp_path)} holds a recording of another scenario and is kept" in r.stderr
-    assert str(moved.relative_to(tmp_path)) in r.stderr
+    assert f"{target.relative_to(tmp_path)} holds a recording of another scenario and is kept" in err
+    assert str(moved.relative_to(tmp_path)) in err
 
 
-def test_save_path_replaces_on_purpose_and_says_so(tmp_path):
+def test_save_path_replaces_on_purpose_and_says_so(tmp_path, run_in):
     out = tmp_path / "mine.rrd"
     out.write_bytes(b"old")
-    r = _cli("--save", str(out), *SHORT, cwd=tmp_path)
-    assert r.returncode == 0 and rrd.verify(out)
-    assert f"--save {out}: replacing the existing file (as asked)" in r.stderr
+    code, err = run_in(tmp_path, "--save", str(out), *SHORT)
+    assert code == 0 and rrd.verify(out)
+    assert f"--save {out}: replacing the existing file (as asked)" in err
 
 
 # -- headless viewing -----------------------------------------------------------------------------------
-def test_spawn_without_a_display_fails_at_once_with_the_web_viewer_hint(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = _cli("--spawn", *SHORT, cwd=tmp_path, env=env)
-    assert r.returncode == 2
-    assert "no display" in r.stderr and "rerun --web-viewer runs/" in r.stderr
+def test_spawn_without_a_display_fails_at_once_with_the_web_viewer_hint(tmp_path, run_in, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    code, err = run_in(tmp_path, "--spawn", *SHORT)
+    assert code == 2
+    assert "no display" in err and "rerun --web-viewer runs/" in err
     assert not (tmp_path / "runs").exists()          # nothing was simulated, nothing written
 
 
@@ -129,14 +144,18 @@ def test_there_are_example_scenarios():
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_each_example_scenario_runs_from_another_directory(tmp_path, path):
+def test_each_example_scenario_runs_from_another_directory(tmp_path, path, run_in):
     summary = tmp_path / "s.json"
-    r = _cli("--config", str(path), "--duration", "0.3", "--no-save", "--quiet", "--summary-json", str(summary),
-             cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    args = ("--config", str(path), "--duration", "0.3", "--no-save", "--quiet", "--summary-json", str(summary))
+    written = Scenario.read_toml(path)
+    if written.get("plugins"):                   # its parts are registered in a process of its own
+        r = _cli(*args, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    else:
+        code, err = run_in(tmp_path, *args)
+        assert code == 0, err
     s = json.loads(summary.read_text())
     assert s["status"] == "completed"
-    written = Scenario.read_toml(path)
     for kind in ("path", "guidance", "heading"):
         if kind in written:
             key = "name" if kind == "path" else "law"

@@ -92,6 +92,16 @@ def test_the_speed_map_scale_is_never_negative():
     assert sm.model_scale(sim, np.zeros_like(model)) is None
 
 
+def test_a_text_axis_keeps_the_rows_order_and_its_labels():
+    sm = _speed_map()
+    rows = [{"h": "zero", "c": 1.0, "status": "completed", "v": 1.0},
+            {"h": "pd", "c": 1.0, "status": "completed", "v": 2.0}]
+    xs, ys, g = sm.grid(rows, "h", "c", lambda r: r["v"])
+    assert xs == ["zero", "pd"] and ys == [1.0] and g.tolist() == [[1.0, 2.0]]
+    assert [sm.label(v) for v in ("pd", 0.123456, 20.0, 3)] == ["pd", "0.123", "20", "3"]
+
+
+@pytest.mark.slow
 def test_the_speed_map_draws_a_text_axis_in_the_specs_order(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
     import subprocess
@@ -109,6 +119,3 @@ def test_the_speed_map_draws_a_text_axis_in_the_specs_order(tmp_path, monkeypatc
                        capture_output=True, text=True, timeout=300, cwd=root)
     assert r.returncode == 0, r.stderr
     assert png.stat().st_size > 10_000
-    assert _speed_map().grid([{"h": "zero", "c": 1.0, "status": "completed", "v": 1.0},
-                              {"h": "pd", "c": 1.0, "status": "completed", "v": 2.0}],
-                             "h", "c", lambda r: r["v"])[0] == ["zero", "pd"]
