@@ -27,7 +27,7 @@ def test_resuming_a_finished_sweep_starts_no_engine(tmp_path, monkeypatch):
     assert first.ran == 2 and len(made) == 1
     again = run_sweep(parse_spec(SPEC), tmp_path / "out", engine="local")
     assert again.ran == 0 and again.done == 2 and len(made) == 1         # no second engine
-    assert "nothing to run" in again.text()
+    assert again.text().splitlines()[1] == "  this session: nothing to run (all 2 were done before; no engine started)"
 
 
 def test_the_summary_rate_leaves_out_the_engine_start_as_the_bar_does(tmp_path, monkeypatch):

@@ -68,9 +68,11 @@ class SweepSummary:
         head = (f"interrupted ({self.interrupted}): " if self.interrupted else "") + \
             f"{self.done} of {self.planned} runs done in {self.out / 'runs'}"
         started = f" after {self.startup:.1f} s starting it" if self.startup >= 0.05 else ""
-        lines = [head,
-                 f"  this session: {self.ran} runs in {running:.1f} s ({rate:.3g} runs/s) on {self.engine}"
-                 f"{started}, chunks of {self.chunk_size}; {self.done_before} were done before",
+        session = (f"  this session: {self.ran} runs in {running:.1f} s ({rate:.3g} runs/s) on {self.engine}"
+                   f"{started}, chunks of {self.chunk_size}; {self.done_before} were done before")
+        if self.ran == 0 and self.done_before == self.done == self.planned:
+            session = f"  this session: nothing to run (all {self.planned} were done before; no engine started)"
+        lines = [head, session,
                  "  status: " + ", ".join(f"{k} {v}" for k, v in sorted(self.statuses.items()))]
         if self.duplicates:
             lines.append(f"  {self.duplicates} runs of the spec repeat an earlier run's scenario and were "
