@@ -203,6 +203,7 @@ def test_the_wheel_installed_elsewhere_runs_every_documented_command(tmp_path):
     assert (work / "runs" / default_name()).is_file()
     run(str(bin_ / "snake-mj"), "run", "--path", "circle", "--duration", "0.5", "--quiet", "--save", "c.rrd")
     run(str(bin_ / "snake-mj"), "rrd", "verify", "c.rrd")
+    assert "usage: snake-mj COMMAND" in run(str(py), "-m", "snake_mj", "--help").stdout
     run(str(py), "-m", "snake_mj.rrd", "verify", "c.rrd")
     run(str(py), "-m", "snake_mj.benchmark", "--help")
     run(str(bin_ / "snake-mj"), "benchmark", "--help")
