@@ -201,7 +201,7 @@ def test_rerunning_a_finished_sweep_runs_nothing(reference, tmp_path):
     before = sorted(p.name for p in (out / "runs").iterdir())
     proc = _run(_sweep_cmd(out / "spec.toml", out, "--workers", "2"))
     assert proc.returncode == 0, proc.stderr
-    assert "this session: 0 runs" in proc.stdout and "16 were done before" in proc.stdout
+    assert "this session: nothing to run (all 16 were done before; no engine started)" in proc.stdout
     assert sorted(p.name for p in (out / "runs").iterdir()) == before
 
 
