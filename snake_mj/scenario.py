@@ -31,7 +31,8 @@ Keys (of ``from_dict``, a TOML file, ``replace``, the keywords of ``Scenario(...
   ``sum_beta_min``, ``regularize``. Each names a parameter of one stock part (``ALIASES``); given for
   another selected part it is ignored with a warning. Read as attributes they give the value of the
   part they belong to: the selected one's if it is that part, else that part's default;
-* ``plugins = ["module", ...]``: modules to import first (they register parts);
+* ``plugins = ["module", "file.py", ...]``: modules or Python files to import first (they register parts);
+  in a TOML file, a file's path is relative to the TOML file.
 * ``obstacles``: the pegs, fields, walls and channels of ``snake_mj.obstacles`` (none by default), as a
   table (TOML ``[obstacles] pegs = [[x, y, r], ...]``, ``walls = [[x0, y0, x1, y1, thickness], ...]``,
   ``[[obstacles.lattices]] kind = "hex"  spacing = 0.25 ...``, ``[obstacles.contact] mu = 0.3``), an
@@ -46,6 +47,7 @@ Several sources (defaults, a config file, command-line flags) are merged first a
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 import warnings
 from dataclasses import MISSING, dataclass, field, fields, replace
@@ -57,7 +59,8 @@ from snake_mj.controllers.gait import Gait, JointGains, Serpenoid
 from snake_mj.controllers.guidance import Guidance, Lookahead
 from snake_mj.controllers.heading import HeadingLaw, SaturatedHeadingPD
 from snake_mj.controllers.joint import JointLaw, PFLJointLaw
-from snake_mj.controllers.parts import KINDS, Part, load_plugins, lookup, make_part, parameters
+from snake_mj.controllers.parts import (KINDS, Part, load_plugins, lookup, make_part, parameters,
+                                       plugin_is_file)
 from snake_mj.controllers.path_following import PathFollowingController
 from snake_mj.controllers.paths import Path, Slope
 from snake_mj import limits
@@ -365,13 +368,19 @@ class Scenario:
         """The mapping of a TOML scenario file; ParameterError naming the file if it cannot be read."""
         try:
             with open(path, "rb") as fh:
-                return tomllib.load(fh)
+                values = tomllib.load(fh)
         except OSError as exc:
             raise ParameterError("config", str(path), f"a readable TOML file ({exc.strerror})") from None
         except UnicodeDecodeError as exc:
             raise ParameterError("config", str(path), f"a UTF-8 TOML file ({exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ParameterError("config", str(path), f"valid TOML ({exc})") from None
+        plugins = values.get("plugins")
+        if isinstance(plugins, list):   # a plugin's file path is relative to the file that names it
+            here = os.path.dirname(os.path.abspath(path))
+            values["plugins"] = [os.path.normpath(os.path.join(here, p)) if isinstance(p, str) and
+                                 plugin_is_file(p) and not os.path.isabs(p) else p for p in plugins]
+        return values
 
     @classmethod
     def from_toml(cls, path) -> Scenario:

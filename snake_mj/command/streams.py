@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import os
 import signal
 import sys
@@ -92,8 +93,22 @@ def _isatty(stream) -> bool:
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse with its usage and a one-line error on stderr, exit status 2, never a traceback."""
+    """argparse whose errors are one line on stderr, exit status 2, never a traceback (no 40-line usage):
+    the message, a "did you mean" for a mistyped flag, and where the full list is."""
 
     def error(self, message):
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}{self._suggestion(message)} "
+                              f"({self.prog} --help lists every flag)\n")
+
+    def _suggestion(self, message: str) -> str:
+        if not message.startswith("unrecognized arguments:"):
+            return ""
+        flags = [o for action in self._actions for o in action.option_strings if o.startswith("--")]
+        hints = []
+        for word in message.split(":", 1)[1].split():
+            close = difflib.get_close_matches(word.split("=", 1)[0], flags, n=1, cutoff=0.6)
+            if word.startswith("-") and close:
+                hints.append(f"{close[0]} (for {word})")
+        if len(hints) == 1:
+            hints = [hints[0].split(" (for ")[0]]
+        return f"; did you mean {' and '.join(hints)}?" if hints else ""

@@ -25,7 +25,7 @@ from snake_mj.sweep.engines import WorkerLost, check_engine, make_engine
 from snake_mj.sweep.spec import Run, Spec, load_spec
 from snake_mj.sweep.store import OutputDir
 from snake_mj.sweep.waves import Waves
-from snake_mj.sweep.worker import run_chunk
+from snake_mj.sweep.worker import code_files, run_chunk
 
 __all__ = ["SweepFailed", "SweepSummary", "chunk_id", "run_sweep"]
 
@@ -40,7 +40,9 @@ class SweepFailed(RuntimeError):
 class SweepSummary:
     """What a session did: ``planned`` runs in the spec, ``done_before`` already in OUT when it started,
     ``ran`` by this session, ``statuses`` of every row in OUT now, ``wall`` seconds from the engine's
-    start to the end, ``interrupted`` the signal that stopped it (or None)."""
+    start to the end, of which ``startup`` seconds starting the engine (an embedded Dask cluster takes
+    seconds; the rate is over the rest, as the progress bar's is), ``interrupted`` the signal that stopped
+    it (or None)."""
 
     out: Path
     planned: int
@@ -52,18 +54,23 @@ class SweepSummary:
     chunk_size: int
     duplicates: int = 0
     interrupted: str | None = None
+    startup: float = 0.0
 
     @property
     def done(self) -> int:
         return sum(self.statuses.values())
 
     def text(self) -> str:
-        rate = self.ran / self.wall if self.wall > 0 else math.nan
+        running = self.wall - self.startup
+        rate = self.ran / running if running > 0 else math.nan
         head = (f"interrupted ({self.interrupted}): " if self.interrupted else "") + \
             f"{self.done} of {self.planned} runs done in {self.out / 'runs'}"
-        lines = [head,
-                 f"  this session: {self.ran} runs in {self.wall:.1f} s ({rate:.3g} runs/s) on {self.engine}, "
-                 f"chunks of {self.chunk_size}; {self.done_before} were done before",
+        started = f" after {self.startup:.1f} s starting it" if self.startup >= 0.05 else ""
+        session = (f"  this session: {self.ran} runs in {running:.1f} s ({rate:.3g} runs/s) on {self.engine}"
+                   f"{started}, chunks of {self.chunk_size}; {self.done_before} were done before")
+        if self.ran == 0 and self.done_before == self.done == self.planned:
+            session = f"  this session: nothing to run (all {self.planned} were done before; no engine started)"
+        lines = [head, session,
                  "  status: " + ", ".join(f"{k} {v}" for k, v in sorted(self.statuses.items()))]
         if self.duplicates:
             lines.append(f"  {self.duplicates} runs of the spec repeat an earlier run's scenario and were "
@@ -115,15 +122,19 @@ def run_sweep(spec: Spec | str | Path, out, *, engine="auto", workers: int | Non
     try:
         done = store.done()
         pending = [r for r in spec.runs if r.run_id not in done]
-        if own_engine:
+        if own_engine and pending:   # a finished sweep starts no engine (a Dask cluster takes seconds)
             engine = make_engine(kind, workers, scheduler)
-        size = chunk_size or spec.chunk_size or auto_chunk_size(len(pending), engine.capacity())
-        summary = SweepSummary(store.path, len(spec.runs), len(done), 0, {}, 0.0, engine.describe(), size,
-                               spec.duplicates)
+        startup = time.perf_counter() - start
+        capacity = engine.capacity() if engine is not None else 1
+        size = chunk_size or spec.chunk_size or auto_chunk_size(len(pending), capacity)
+        summary = SweepSummary(store.path, len(spec.runs), len(done), 0, {}, 0.0,
+                               engine.describe() if engine is not None else "no engine (nothing to run)", size,
+                               spec.duplicates, startup=startup)
         if progress is not None:
             progress(len(done), len(spec.runs))
         try:
-            _execute(spec, store, engine, pending, size, summary, progress)
+            if pending:
+                _execute(spec, store, engine, pending, size, summary, progress)
         except KeyboardInterrupt as exc:
             summary.interrupted = getattr(exc, "signal_name", "SIGINT")
             raise
@@ -187,5 +198,6 @@ def _execute(spec: Spec, store: OutputDir, engine, pending: list[Run], size: int
 
 
 def _task_options(spec: Spec) -> dict:
-    return {**spec.options(), "trajectory_every": spec.trajectory_every}
+    # code_files: a worker with other code names the files that differ (snake_mj.sweep.worker)
+    return {**spec.options(), "trajectory_every": spec.trajectory_every, "code_files": code_files()}
 
