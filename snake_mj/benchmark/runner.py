@@ -4,8 +4,8 @@ A run is ``Scenario.simulate`` (the C form of the controller inside ``mj_step``,
 with the samples kept every ``SAMPLE_EVERY`` control periods (100 Hz), a ``snake_mj.recording.Recorder``
 writing ``DIR/runs/<id>.rrd`` as the command line writes its recordings (the parameters in
 ``run/parameters``, the run's log, its status and summary: ``snake_mj.run.log_outcome``), and
-``snake_mj.metrics.run_metrics`` for its record. The runs go to a ``concurrent.futures.ProcessPoolExecutor`` with the "spawn" context, one worker per core by default; each
-returns its record and a thinned trace (CM and cross-track error) for the figures. The workers start with
+``snake_mj.metrics.run_metrics`` for its record. The runs go to a ``concurrent.futures.ProcessPoolExecutor``
+with the "spawn" context, one worker per core by default; each returns its record and a thinned trace (CM and cross-track error) for the figures. The workers start with
 ``snake_mj.command.worker_init``: Ctrl-C and SIGTERM stop the driver, which stops its workers (a run in
 flight ends as interrupted with its recording finished); a killed driver takes its workers with it.
 """
