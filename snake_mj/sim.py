@@ -493,9 +493,10 @@ class Simulation:
         ctrl = d.ctrl[motors].copy()
         saved = _controller_memory(self.controller) if self._fast is None else None  # C: fast's own memory
         try:
+            contacts = (self._contact_row, self._contact_cols, self._contacts is not None)
             if self._fast is not None:
-                return _observe_c(self._fast, k, dt, n)
-            return _observe_python(self.controller, plant, k, dt, n)
+                return _observe_c(self._fast, k, dt, n, contacts)
+            return _observe_python(self.controller, plant, k, dt, n, contacts)
         finally:
             d.ctrl[motors] = ctrl
             if saved is not None:
@@ -847,13 +848,16 @@ def _set_controller_memory(controller, memory: dict) -> None:
         setattr(controller, name, value)
 
 
-def _observe_c(fast, k: int, dt: float, n: int) -> Instant:
-    """The C form evaluated once at instant k on copies of its memory (restored after)."""
+def _observe_c(fast, k: int, dt: float, n: int, contacts) -> Instant:
+    """The C form evaluated once at instant k on copies of its memory (restored after); ``contacts``:
+    (the contact signals of the last completed step, their columns, whether there are obstacles)."""
     saved = fast.memory_state()
+    crow, (c_lo, c_hi), _ = contacts
     try:
         code = fast(k * dt)
         row = fast.record              # restored with the memory below; Instant.from_row copies it
         row[_T_COLUMN] = k * dt
+        row[c_lo:c_hi] = crow          # as the sample kept at this instant (Simulation._store_native)
         fault = ""
         if code == HOOK_FAILED:
             fault = f"a part in Python raised: {fast.take_hook_error()!r}"
@@ -866,12 +870,14 @@ def _observe_c(fast, k: int, dt: float, n: int) -> Instant:
         fast.set_memory_state(saved)
 
 
-def _observe_python(controller, plant: Plant, k: int, dt: float, n: int) -> Instant:
+def _observe_python(controller, plant: Plant, k: int, dt: float, n: int, contacts) -> Instant:
     """The Python controller evaluated once at instant k (the caller restores its memories); the heading
-    law's context is taken as the law receives it."""
+    law's context is taken as the law receives it. ``contacts``: as for ``_observe_c``."""
     table = SampleTable(n)
     off = table.offsets
     row = np.full(table.width, np.nan)
+    crow, (c_lo, c_hi), obstacles = contacts
+    row[c_lo:c_hi] = crow
     cm, heading, q, cmv, hr, qd, theta = plant.state_arrays()
     row[off["t"][0]], row[off["heading"][0]], row[off["heading_rate"][0]] = k * dt, heading, hr
     for name, value in (("cm", cm), ("joint_angles", q), ("link_angles", theta), ("cm_velocity", cmv),
@@ -893,7 +899,10 @@ def _observe_python(controller, plant: Plant, k: int, dt: float, n: int) -> Inst
     controller.heading_law = _Spy()
     fault = ""
     try:
-        obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd)
+        if obstacles:
+            from snake_mj.contacts import Contacts
+        obs = Observation._trusted(plant, cm, heading, q, cmv, hr, qd,
+                                   Contacts.from_block(crow, n) if obstacles else None)
         tau = np.asarray(controller(k * dt, obs), dtype=float)
         info = controller.last
         lo, hi = off["torques"]

@@ -210,9 +210,12 @@ def test_the_seeded_starts_are_the_same_for_every_law_and_case_and_on_the_paths_
 
 def test_the_committed_report_is_the_committed_benchmark_rendered():
     doc, data = ROOT / "docs" / "benchmark.md", ROOT / "docs" / "benchmark" / "benchmark.json"
-    if not data.exists():
-        pytest.skip("no committed benchmark (python -m snake_mj.benchmark --out docs/benchmark --doc "
-                    "docs/benchmark.md)")
+    if not data.exists():   # no full run committed: the page must say so, and how to make one, not show numbers
+        text = doc.read_text()
+        assert "It has not been rendered since the benchmark changed" in text
+        assert "python -m snake_mj.benchmark --out docs/benchmark --doc docs/benchmark.md" in text
+        assert "| " not in text   # no table of results
+        return
     results = json.loads(data.read_text())
     if results.get("format") != 2:
         pytest.skip("the committed benchmark is of the earlier layout (format 1): regenerate it with "

@@ -216,19 +216,20 @@ def test_recover_leaves_the_lock_a_live_run_holds(tmp_path):
 
 
 # -- the other commands' terminal output --------------------------------------------------------------
-def test_the_quick_benchmark_says_why_a_target_is_not_evaluated(monkeypatch, tmp_path, capsys):
+def test_the_quick_benchmark_says_its_targets_are_not_judged(monkeypatch, tmp_path, capsys):
+    import snake_mj.benchmark
     from snake_mj.benchmark import __main__ as bench
     from snake_mj.benchmark.targets import evaluate_targets
 
-    targets = evaluate_targets([], 10.0)
-    monkeypatch.setattr(bench, "run_benchmark", lambda *a, **k: {"targets": targets, "runs": 0,
-                                                                  "wall_time": 0.0, "workers": 1})
+    targets = evaluate_targets([], quick=True)
+    monkeypatch.setattr(snake_mj.benchmark, "run_benchmark", lambda *a, **k: {
+        "targets": targets, "runs": 0, "quick": True, "wall_time": 0.0, "workers": 1})
     assert bench.main(["--out", str(tmp_path), "--quick"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("target ")]
     assert len(lines) == len(targets) == 4
     for line in lines:
         assert "not run: not run" not in line
-        assert line.endswith("not evaluated: its runs are not in this benchmark (--quick leaves them out)")
+        assert line.endswith("not judged (quick version)")
 
 
 def test_the_quick_reproduction_puts_a_caveat_over_its_verdicts():

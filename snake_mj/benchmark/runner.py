@@ -47,6 +47,7 @@ def _run_one(task: dict) -> dict:
     from snake_mj.scenario import Scenario
 
     scenario = Scenario.from_dict(task["scenario"])
+    params = scenario.params()
     recorder = None
     try:
         with command.task_scope(hold=True):   # a SIGTERM meanwhile ends the run once the recording is open
