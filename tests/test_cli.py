@@ -6,7 +6,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,8 @@ import pytest
 from snake_mj import native, rrd
 from snake_mj.run import main
 from snake_mj.scenario import Scenario
+
+from tests.waiting import WAIT_S, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 CONTRACT = ["signals/cm", "signals/heading", "signals/heading_error", "signals/cross_track",
@@ -219,6 +220,7 @@ def _simulated_so_far(partials) -> float:
     return 0.0
 
 
+@pytest.mark.processes
 def test_ctrl_c_keeps_the_recording(tmp_path):
     out = tmp_path / "int.rrd"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -228,13 +230,11 @@ def test_ctrl_c_keeps_the_recording(tmp_path):
                              str(out), "--quiet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.time() + 60
     # the run writes a partial file beside --save and renames it when it ends
-    while time.time() < deadline and _simulated_so_far(tmp_path.glob("int.partial-*.rrd")) < 5.0:
-        time.sleep(0.2)
+    _wait_for_samples(lambda: tmp_path.glob("int.partial-*.rrd"), 5.0, proc)
     assert not out.exists()
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=WAIT_S)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     assert rrd.verify(out)
@@ -303,12 +303,12 @@ def test_output_paths_that_collide_are_refused_before_anything_runs(tmp_path, ca
 
 
 def _wait_for_samples(glob, seconds: float, proc):
-    deadline = time.time() + 60
-    while time.time() < deadline and _simulated_so_far(glob()) < seconds:
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.2)
+    """Until the partial recording holds ``seconds`` of simulated time, while ``proc`` runs (an
+    AssertionError otherwise; tests/waiting.py)."""
+    wait_until(lambda: _simulated_so_far(glob()) >= seconds, f"{seconds} s simulated", proc=proc, poll_s=0.2)
 
 
+@pytest.mark.processes
 def test_a_second_run_on_the_same_recording_is_refused_and_the_first_keeps_it(tmp_path, capsys):
     out = tmp_path / "shared.rrd"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -324,7 +324,7 @@ def test_a_second_run_on_the_same_recording_is_refused_and_the_first_keeps_it(tm
         assert "another run" in err and f"pid {first.pid}" in err
     finally:
         first.send_signal(signal.SIGINT)
-        _, err = first.communicate(timeout=60)
+        _, err = first.communicate(timeout=WAIT_S)
     assert first.returncode == 130, err
     assert rrd.verify(out)
     assert "| `path` | slope |" in _text(out, "run/parameters")        # the first run's, alone
@@ -332,6 +332,7 @@ def test_a_second_run_on_the_same_recording_is_refused_and_the_first_keeps_it(tm
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 def test_a_killed_run_keeps_the_previous_recording_and_can_be_recovered(tmp_path):
     out = tmp_path / "run.rrd"
     assert main(["--duration", "1", "--save", str(out), "--quiet"]) == 0
@@ -341,7 +342,7 @@ def test_a_killed_run_keeps_the_previous_recording_and_can_be_recovered(tmp_path
                              "--quiet"], cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     _wait_for_samples(lambda: tmp_path.glob("run.partial-*.rrd"), 20.0, proc)
     proc.kill()
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=WAIT_S)
     assert out.read_bytes() == before and rrd.verify(out)               # the old recording is intact
     r = subprocess.run([sys.executable, "-m", "snake_mj.rrd", "recover", str(out)], env=env, cwd=tmp_path,
                        capture_output=True, text=True, timeout=300)

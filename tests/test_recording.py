@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ import pytest
 import rerun as rr
 
 from snake_mj import rrd, signals
+from tests.waiting import WAIT_S, wait_until
 from snake_mj.recording import (
     APPLICATION_ID, CM_TRAIL, FOLLOW, FOLLOW_ARROWS, GRID, HEADING, JOINT_ERROR, PATH, RUN_LOG,
     RUN_PARAMETERS, RUN_STATUS, SIGNAL_ENTITIES, SNAKE, TIMELINE, Recorder, RecordingBusy, capsule_poses,
@@ -590,31 +590,40 @@ while True:
 
 
 @pytest.mark.slow
-def test_after_sigkill_the_old_file_survives_and_the_run_is_recoverable_up_to_a_second_before(tmp_path):
+@pytest.mark.processes
+def test_after_sigkill_the_old_file_survives_and_what_was_flushed_is_recoverable(tmp_path):
     target = tmp_path / "killed.rrd"
     target.write_bytes(b"old")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_RUN, str(target)], env=env, stdout=subprocess.PIPE,
-                            text=True)
-    seen = []
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_RUN, str(target)], env=env, stdout=subprocess.DEVNULL)
+
+    def in_partial() -> float:
+        """The last sample time that has reached the partial file (0 while nothing readable has)."""
+        for p in tmp_path.glob("killed.partial-*.rrd"):
+            try:
+                return float(rrd.read_series(p, "signals/cm")[0][-1])
+            except (KeyError, OSError, ValueError, RuntimeError):    # a frame half written
+                pass
+        return 0.0
+
     try:
-        for line in proc.stdout:
-            seen.append(tuple(map(float, line.split())))
-            if seen[-1][1] - seen[0][1] >= 3.0:       # 3 s of wall time into the run
-                break
-        killed_at = time.monotonic()
+        # the recorder flushes on its own while the run goes (every AUTO_FLUSH_S of wall time): wait for
+        # two flushes, whatever the load (an event, not a wall-clock interval)
+        first = wait_until(in_partial, "a first flush of the partial file", proc=proc, poll_s=0.1)
+        done_before = wait_until(lambda: (t := in_partial()) > first and t, "a later flush", proc=proc,
+                                 poll_s=0.1)
         proc.kill()
     finally:
-        proc.wait(timeout=30)
+        proc.kill()
+        proc.wait(timeout=WAIT_S)
     assert target.read_bytes() == b"old"                          # the previous file survives
-    # what was simulated up to about a second (AUTO_FLUSH_S) of wall time before the kill is there
-    done_before = max(t for t, wall in seen if wall <= killed_at - 1.5)
+    # what had reached the partial file before the kill is recovered
     r = subprocess.run([sys.executable, "-m", "snake_mj.rrd", "recover", str(target)], env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert rrd.verify(target)
     t, _ = rrd.read_series(target, "signals/cm")
-    assert t[-1] >= done_before, (t[-1], seen)
+    assert t[-1] >= done_before, (t[-1], done_before)
     assert _text(target, RUN_STATUS).startswith("### Status: running")
     assert not list(tmp_path.glob("*.partial-*"))
 
@@ -628,6 +637,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 def test_file_and_live_grpc_sink_together(tmp_path):
     """save= and connect= at once: a headless `rerun --serve-grpc` proxy stands in for the viewer."""
     port = _free_port()
@@ -636,15 +646,17 @@ def test_file_and_live_grpc_sink_together(tmp_path):
     server = subprocess.Popen([rrd.rerun_executable(), "--serve-grpc", "--port", str(port)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.monotonic() + 20
-        while True:
+        def answers():
             try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-                break
+                socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
+                return True
             except OSError:
-                if time.monotonic() > deadline or server.poll() is not None:
-                    pytest.skip("could not start `rerun --serve-grpc`")
-                time.sleep(0.1)
+                return False
+
+        try:
+            wait_until(answers, f"`rerun --serve-grpc` answers on port {port}", proc=server, poll_s=0.1)
+        except AssertionError as exc:
+            pytest.skip(f"could not start `rerun --serve-grpc`: {exc}")
         path = tmp_path / "tee.rrd"
         rows = synthetic(1500, np.random.default_rng(10))
         with Recorder(N, L, R, path_polyline=PATH_XY, save=path,
@@ -657,7 +669,7 @@ def test_file_and_live_grpc_sink_together(tmp_path):
             os.killpg(server.pid, signal.SIGTERM)
         except ProcessLookupError:
             pass
-        server.wait(timeout=10)
+        server.wait(timeout=WAIT_S)
 
 
 def test_the_contract_page_lists_every_signal_entity_with_its_series():

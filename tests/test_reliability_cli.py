@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,8 @@ import pytest
 from snake_mj import native, rrd
 from snake_mj import run as cli
 from snake_mj.run import main
+
+from tests.waiting import WAIT_S, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 needs_library = pytest.mark.skipif(not native.available(), reason="native library unavailable")
@@ -52,19 +53,20 @@ def _reaped(procs):
             if p.poll() is None:
                 p.kill()
             with contextlib.suppress(Exception):
-                p.communicate(timeout=30)
+                p.communicate(timeout=WAIT_S)
 
 
-def _wait_for_data(path: Path, size: int, proc, timeout: float = 60.0) -> None:
-    """Until the run's recording holds more than ``size`` bytes: the file itself, or the partial file a
-    run writes beside it until it ends (``<stem>.partial-<pid>.rrd``, see docs/recording.md)."""
-    deadline = time.time() + timeout
-    while time.time() < deadline and proc.poll() is None:
-        for f in [path, *path.parent.glob(f"{path.stem}.partial-*{path.suffix}")]:
-            if f.exists() and f.stat().st_size > size:
-                return
-        time.sleep(0.05)
-    raise AssertionError(f"{path} did not grow past {size} bytes (exit {proc.poll()})")
+def _size(path: Path) -> int:
+    """The bytes of the run's recording so far: the file itself, or the partial file a run writes beside it
+    until it ends (``<stem>.partial-<pid>.rrd``, see docs/recording.md)."""
+    sizes = [f.stat().st_size for f in [path, *path.parent.glob(f"{path.stem}.partial-*{path.suffix}")]
+             if f.exists()]
+    return max(sizes, default=0)
+
+
+def _wait_for_data(path: Path, size: int, proc) -> None:
+    """Until the run's recording holds more than ``size`` bytes, while ``proc`` runs (tests/waiting.py)."""
+    wait_until(lambda: _size(path) > size, f"{path} grew past {size} bytes", proc=proc)
 
 
 # -- point 2: signals --------------------------------------------------------------------------------
@@ -81,10 +83,13 @@ MORE_SIGNAL_CASES = [
 
 
 @needs_library
+@pytest.mark.processes
 @pytest.mark.parametrize("cases", [SIGNAL_CASES, pytest.param(MORE_SIGNAL_CASES, marks=pytest.mark.slow)])
 def test_signals_finish_the_recording_and_the_summary(tmp_path, cases):
     """Each signal stops its run cleanly: exit 128 + the signal's number, a verifiable recording and a
-    summary that agree on the last instant; with SIGHUP ignored when started (nohup), the run goes on.
+    summary that agree on the last instant; with SIGHUP ignored when started (nohup), the run goes on
+    (its recording grows after the SIGHUP; a SIGTERM then stops it). Every wait is on the recording's
+    size, however slowly the machine runs.
     (Before the stop was kept from a function's first instruction, a SIGTERM during the stage friction
     was lost in 4 runs out of 6 and the run went on.)"""
     signal_cases = cases
@@ -95,7 +100,9 @@ def test_signals_finish_the_recording_and_the_summary(tmp_path, cases):
         procs.append(_start(["--duration", "500", "--record-rate", "1000", "--save", str(out), "--summary-json",
                              str(summary), "--quiet", *extra], tmp_path))
     nohup_out = tmp_path / "nohup.rrd"
-    procs.append(_start(["--duration", "60", "--record-rate", "1000", "--save", str(nohup_out), "--quiet"],
+    # long enough to be running whenever the SIGHUP comes (a 60 s run could end first on a quiet machine
+    # and the test then proved nothing, or failed while waiting for it)
+    procs.append(_start(["--duration", "500", "--record-rate", "1000", "--save", str(nohup_out), "--quiet"],
                         tmp_path, ignore_hup=True))
     with _reaped(procs):
         for p, (name, out, _) in zip(procs, cases):
@@ -104,7 +111,7 @@ def test_signals_finish_the_recording_and_the_summary(tmp_path, cases):
         _wait_for_data(nohup_out, 250_000, procs[-1])
         procs[-1].send_signal(signal.SIGHUP)
         for p, (name, out, summary) in zip(procs, cases):
-            _, err = p.communicate(timeout=120)
+            _, err = p.communicate(timeout=WAIT_S)
             sig = getattr(signal, name)
             assert p.returncode == 128 + sig, (name, err)
             assert "Traceback" not in err and f"interrupted by {name}" in err
@@ -114,9 +121,13 @@ def test_signals_finish_the_recording_and_the_summary(tmp_path, cases):
             t, cm = rrd.read_series(out, "signals/cm")
             assert 0 < s["simulated_time"] < 500 and t[-1] == pytest.approx(s["simulated_time"])
             assert np.isfinite(cm).all()
-        _, err = procs[-1].communicate(timeout=120)
-        assert procs[-1].returncode == 0, err                   # SIGHUP stayed ignored
-        assert rrd.read_series(nohup_out, "signals/cm")[0][-1] == pytest.approx(60.0)
+        grown = _size(nohup_out)
+        _wait_for_data(nohup_out, grown + 250_000, procs[-1])  # SIGHUP stayed ignored: the run goes on
+        procs[-1].send_signal(signal.SIGTERM)
+        _, err = procs[-1].communicate(timeout=WAIT_S)
+        assert procs[-1].returncode == 143, err                 # stopped by the SIGTERM, not the SIGHUP
+        assert "interrupted by SIGTERM" in err and "SIGHUP" not in err
+        assert rrd.verify(nohup_out)
 
 
 def test_a_signal_while_setting_up_skips_the_run(tmp_path, monkeypatch, capsys):
@@ -144,8 +155,7 @@ def test_a_signal_while_finishing_lets_it_finish(tmp_path, monkeypatch, capsys):
     real = Recorder.close
 
     def close(self):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGINT)     # delivered to this thread before kill() returns
         real(self)
 
     monkeypatch.setattr(Recorder, "close", close)
@@ -167,6 +177,7 @@ def test_a_third_signal_gives_up(monkeypatch):
 
 
 # -- streams ----------------------------------------------------------------------------------------------
+@pytest.mark.processes
 def test_a_closed_pipe_and_a_full_stdout(tmp_path):
     """``python -m snake_mj.run | head -1`` exits 0 with nothing on stderr; ``> /dev/full`` exits 1 with
     one line saying so."""
@@ -178,15 +189,16 @@ def test_a_closed_pipe_and_a_full_stdout(tmp_path):
             procs[0].stdout.close()                       # the reader goes away after one line
             assert head.startswith("status: completed")
             err = procs[0].stderr.read()
-            assert procs[0].wait(timeout=60) == 0, err
+            assert procs[0].wait(timeout=WAIT_S) == 0, err
             assert err == ""
-            _, err = procs[1].communicate(timeout=60)
+            _, err = procs[1].communicate(timeout=WAIT_S)
     assert procs[1].returncode == 1
     assert err.strip().splitlines() == ["python -m snake_mj.run: error: writing the summary to stdout: No space "
                                         "left on device"]
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 def test_closed_stdout_and_stderr(tmp_path):
     """``>&-`` and ``2>&-``: Python then has no sys.stdout (sys.stderr); the run still completes."""
     procs = [_start(["--duration", "1", "--no-save"], tmp_path, stdout=subprocess.DEVNULL, close=(1,)),
@@ -194,7 +206,7 @@ def test_closed_stdout_and_stderr(tmp_path):
                     close=(2,))]
     with _reaped(procs):
         for p in procs:
-            p.communicate(timeout=60)
+            p.communicate(timeout=WAIT_S)
             assert p.returncode == 0
 
 
@@ -297,6 +309,7 @@ def test_a_recording_that_would_not_fit_is_refused(tiny_disk, capsys):
 
 
 @needs_library
+@pytest.mark.processes
 @pytest.mark.parametrize("leave", [2**20, pytest.param(0, marks=pytest.mark.slow)])
 def test_a_disk_filling_up_mid_run(tiny_disk, tmp_path, leave):
     """Another process fills the disk while the run goes: the run stops with exit 1 and a one-line cause.
@@ -309,7 +322,7 @@ def test_a_disk_filling_up_mid_run(tiny_disk, tmp_path, leave):
     with _reaped([p]):
         _wait_for_data(out, 300_000, p)
         _fill(tiny_disk, leave)
-        _, err = p.communicate(timeout=120)
+        _, err = p.communicate(timeout=WAIT_S)
     assert p.returncode == 1, err
     assert "Traceback" not in err
     ours = [line for line in err.splitlines() if line.startswith("python -m snake_mj.run")]

@@ -16,6 +16,7 @@ from snake_mj import native
 from snake_mj.model import build_model
 from snake_mj.params import SnakeParams
 from snake_mj.scenario import Scenario
+from tests.waiting import WAIT_S
 
 needs_library = pytest.mark.skipif(not native.available(), reason="native library unavailable")
 
@@ -29,14 +30,14 @@ def _scenario(friction, **changes):
 def _overlapping(first, second, **kwargs):
     """Run ``first`` and ``second`` (scenarios) in two threads such that the whole of ``second`` runs while
     ``first`` is inside its loop; returns both trajectories."""
-    both_in, second_done = threading.Barrier(2, timeout=60), threading.Event()
+    both_in, second_done = threading.Barrier(2, timeout=WAIT_S), threading.Event()
     out, errors = {}, []
 
     def progress_first(t, t_end):
         if t == 0.0:
             both_in.wait()
         if t >= t_end:
-            second_done.wait(timeout=60)
+            second_done.wait(timeout=WAIT_S)
 
     def progress_second(t, t_end):
         if t == 0.0:
@@ -57,7 +58,7 @@ def _overlapping(first, second, **kwargs):
     for t in threads:
         t.start()
     for t in threads:
-        t.join(timeout=120)
+        t.join(timeout=WAIT_S)
     assert not errors, errors
     assert not any(t.is_alive() for t in threads)
     return out["first"], out["second"]
@@ -101,12 +102,12 @@ def test_a_model_compiled_during_a_stage_run():
     def progress(t, t_end):
         if t == 0.0:
             stage_in.set()
-            built.wait(timeout=60)
+            built.wait(timeout=WAIT_S)
 
     worker = threading.Thread(target=lambda: result.setdefault(
         "traj", _scenario("stage").simulate(progress=progress)))
     worker.start()
-    assert stage_in.wait(timeout=60)
+    assert stage_in.wait(timeout=WAIT_S)
     try:
         m = build_model(SnakeParams(n_links=7))          # compiles (runs mj_forward) here, meanwhile
         d = mujoco.MjData(m)
@@ -115,7 +116,7 @@ def test_a_model_compiled_during_a_stage_run():
         assert not d.xfrc_applied.any()                  # a data that did not opt in gets no friction
     finally:
         built.set()
-        worker.join(timeout=120)
+        worker.join(timeout=WAIT_S)
     assert result["traj"].status == "completed"
     np.testing.assert_array_equal(result["traj"].table, _scenario("stage").simulate().table)
 

@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow as pa
@@ -25,6 +24,7 @@ from snake_mj.sweep import load_spec, read_runs
 from snake_mj.sweep.driver import chunk_id
 from snake_mj.sweep.store import SUMMARY_TYPES
 from snake_mj.sweep.worker import run_chunk
+from tests.waiting import WAIT_S, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 #: columns that say where and how fast a run ran, not what it computed
@@ -84,7 +84,7 @@ class Processes:
         for p in self.started:
             self.kill_group(p)
             try:
-                p.wait(timeout=10)
+                p.wait(timeout=WAIT_S)
             except subprocess.TimeoutExpired:
                 pass
 
@@ -248,18 +248,17 @@ def kill_reference(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143), (signal.SIGKILL, -9)])
 def test_a_driver_killed_mid_sweep_resumes_to_the_same_table(kill_reference, tmp_path, procs, sig, code):
     spec_path = _spec_file(tmp_path, KILL_SPEC)
     out = tmp_path / "out"
     driver = procs.start(_sweep_cmd(spec_path, out, "--workers", "2"), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while len(list((out / "runs").glob("part-*.parquet"))) < 3 and driver.poll() is None:
-        assert time.monotonic() < deadline, "the sweep wrote nothing"
-        time.sleep(0.01)
+    wait_until(lambda: len(list((out / "runs").glob("part-*.parquet"))) >= 3, "three chunks written",
+               proc=driver, poll_s=0.01)
     os.kill(driver.pid, sig)
-    stdout, stderr = driver.communicate(timeout=60)
+    stdout, stderr = driver.communicate(timeout=WAIT_S)
     assert driver.returncode == code, stderr[-3000:]
     done = len(list((out / "runs").glob("part-*.parquet")))
     assert 0 < done < 30, done                             # stopped mid-sweep (30 chunks in all)
@@ -275,6 +274,7 @@ def test_a_driver_killed_mid_sweep_resumes_to_the_same_table(kill_reference, tmp
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 def test_a_worker_killed_mid_sweep_is_retried_on_another(tmp_path, procs):
     distributed = pytest.importorskip("distributed")
     text = f"""
@@ -293,30 +293,27 @@ initial_error_y = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2]
     dask = [sys.executable, "-m", "dask"]
     procs.start([*dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                  "--scheduler-file", str(scheduler_file)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while not scheduler_file.exists():
-        assert time.monotonic() < deadline, "no scheduler"
-        time.sleep(0.05)
+    wait_until(scheduler_file.exists, "the scheduler wrote its file")
     workers = {name: procs.start([*dask, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
                                   "--nworkers", "1", "--name", name, "--host", "127.0.0.1", "--no-dashboard"],
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for name in ("w1", "w2")}
-    client = distributed.Client(scheduler_file=str(scheduler_file), timeout=30)
+    client = distributed.Client(scheduler_file=str(scheduler_file), timeout=WAIT_S)
     try:
-        client.wait_for_workers(2, timeout=60)
+        client.wait_for_workers(2, timeout=WAIT_S)
         address = client.scheduler_info()["address"]
         names = {a: w["name"] for a, w in client.scheduler_info()["workers"].items()}
         driver = procs.start(_sweep_cmd(spec_path, tmp_path / "out", "--scheduler", address),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         prefix = f"snake-mj-sweep-{chunk_id([long_run])}-"
-        victim = None
-        while victim is None:
-            assert driver.poll() is None and time.monotonic() < deadline + 60, "the long run was never seen"
-            for addr, keys in client.processing().items():
-                if any(str(k).startswith(prefix) for k in keys):
-                    victim = addr
-            time.sleep(0.005)
+
+        def processing_the_long_run():
+            return next((addr for addr, keys in client.processing().items()
+                         if any(str(k).startswith(prefix) for k in keys)), None)
+
+        victim = wait_until(processing_the_long_run, "a worker processing the long run", proc=driver,
+                            poll_s=0.005)
         procs.kill_group(workers[names[victim]])              # the worker and its nanny: it does not come back
-        stdout, stderr = driver.communicate(timeout=120)
+        stdout, stderr = driver.communicate(timeout=WAIT_S)
     finally:
         client.close()
     assert driver.returncode == 0, stderr[-3000:]
@@ -329,6 +326,7 @@ initial_error_y = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2]
 
 
 @pytest.mark.slow
+@pytest.mark.processes
 def test_a_local_pool_worker_killed_mid_sweep_loses_nothing(kill_reference, tmp_path, procs):
     import psutil
 
@@ -336,14 +334,12 @@ def test_a_local_pool_worker_killed_mid_sweep_loses_nothing(kill_reference, tmp_
     out = tmp_path / "out"
     driver = procs.start(_sweep_cmd(spec_path, out, "--engine", "local", "--workers", "2"),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while len(list((out / "runs").glob("part-*.parquet"))) < 3 and driver.poll() is None:
-        assert time.monotonic() < deadline, "the sweep wrote nothing"
-        time.sleep(0.01)
+    wait_until(lambda: len(list((out / "runs").glob("part-*.parquet"))) >= 3, "three chunks written",
+               proc=driver, poll_s=0.01)
     pool = [c for c in psutil.Process(driver.pid).children() if "spawn_main" in " ".join(c.cmdline())]
     assert len(pool) == 2
     pool[0].kill()                                         # breaks the pool: every chunk in flight fails
-    stdout, stderr = driver.communicate(timeout=120)
+    stdout, stderr = driver.communicate(timeout=WAIT_S)
     assert driver.returncode == 0, stderr[-3000:]
     assert len(list((out / "runs").glob("part-*.parquet"))) == 30  # the lost chunks ran again as they were
     table = read_runs(out)
