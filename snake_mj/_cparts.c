@@ -698,7 +698,8 @@ static int pd_eval(const double* p, int np, double* mem, const double* in, const
                    double* out) {
   (void)np, (void)mem, (void)off, (void)nj;
   const double demand = p[0] * in[HIN_HEADING_ERROR_AT] - p[1] * in[HIN_HEADING_RATE_AT];
-  out[HOUT_PHI0_AT] = -fmin(fmax(demand, -p[2]), p[2]);
+  // a NaN demand (no path: theta~ is NaN) stays NaN, as in Python; fmin/fmax would saturate it to phi0_max
+  out[HOUT_PHI0_AT] = isnan(demand) ? demand : -fmin(fmax(demand, -p[2]), p[2]);
   out[HOUT_PHI0_DOT_AT] = 0.0;
   out[HOUT_PHI0_DDOT_AT] = 0.0;
   out[HOUT_PHI0_DEMANDED_AT] = -demand;
