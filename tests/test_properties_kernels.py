@@ -43,6 +43,7 @@ from snake_mj.controllers.waypoints import ARC, Waypoints  # noqa: E402
 pytestmark = pytest.mark.skipif(not native.available(), reason="the C kernels need the native library")
 
 from snake_mj import ccontrol as cc  # noqa: E402
+from tests.strategies import seam_angle, waypoint_paths  # noqa: E402
 from tests.test_ccontrol import RECORDED, _field, _python_instant  # noqa: E402
 
 #: recorded angles [rad] that may sit on the +-pi seam
@@ -64,13 +65,6 @@ def _plant(n: int) -> Plant:
     return Plant(params, model)
 
 
-finite = dict(allow_nan=False, allow_infinity=False)
-#: an angle on, beside or far from the +-pi seam
-seam_angle = st.one_of(st.sampled_from([math.pi, -math.pi, math.pi - 1e-12, -math.pi + 1e-12]),
-                       st.floats(math.pi - 0.05, math.pi, **finite), st.floats(-math.pi, -math.pi + 0.05, **finite),
-                       st.floats(-math.pi, math.pi, **finite))
-
-
 @st.composite
 def paths(draw):
     kind = draw(st.sampled_from(["straight-seam", "slope", "circle", "sine", "waypoints", "none"]))
@@ -87,26 +81,6 @@ def paths(draw):
     if kind == "waypoints":
         return draw(waypoint_paths())
     return None
-
-
-@st.composite
-def waypoint_paths(draw):
-    """3-5 waypoints with legs of 2-5 m and turns of up to 150 degrees either way (some towards -x, so
-    that the tangent crosses the seam), the largest radius that fits times a factor in (0.05, 1]."""
-    n = draw(st.integers(3, 5))
-    a = draw(seam_angle)
-    pts = [(0.0, 0.0)]
-    for _ in range(n - 1):
-        length = draw(st.floats(2.0, 5.0))
-        pts.append((pts[-1][0] + length * math.cos(a), pts[-1][1] + length * math.sin(a)))
-        a += draw(st.floats(-2.6, 2.6))
-    legs = np.diff(np.asarray(pts), axis=0)
-    turn = [abs(math.atan2(legs[k - 1, 0] * legs[k, 1] - legs[k - 1, 1] * legs[k, 0], legs[k - 1] @ legs[k]))
-            for k in range(1, len(legs))]
-    tans = [0.0] + [math.tan(b / 2) for b in turn] + [0.0]
-    fit = min([float(np.hypot(*legs[k])) / (tans[k] + tans[k + 1]) for k in range(len(legs))
-               if tans[k] + tans[k + 1] > 1e-9], default=50.0)
-    return Waypoints(points=tuple(pts), radius=min(fit, 50.0) * draw(st.floats(0.05, 1.0)))
 
 
 @st.composite
