@@ -73,7 +73,8 @@ def evaluate_targets(records: list[dict], duration: float) -> dict:
         ok = r["status"] == "completed" and t5 is not None and t5 < 0.75 * duration and r[lq] is not None \
             and r[lq] < 0.01
         values[path] = {"time_to_5cm": t5, lq: r[lq]}
-        parts.append(f"{path}: |e| < 5 cm from t = {t5:.3g} s, mean {r[lq] * 1000:.3g} mm" if t5 is not None
+        mean = "no finite sample" if r[lq] is None else f"{r[lq] * 1000:.3g} mm"   # None: no TypeError
+        parts.append(f"{path}: |e| < 5 cm from t = {t5:.3g} s, mean {mean}" if t5 is not None
                      else f"{path}: never within 5 cm ({r['status']})")
         met = met and ok if met is not None else None
     out["cascaded"] = {"criterion": TARGETS["cascaded"], "measured": "; ".join(parts) or "not run",
