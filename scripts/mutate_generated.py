@@ -190,8 +190,18 @@ def _pytest(scratch: Path, select: str, timeout: float) -> tuple[str, float]:
     return ("survived" if r.returncode == 0 else "killed"), time.monotonic() - start
 
 
+def _baseline(scratch: Path, module: str, timeout: float) -> None:
+    """The unmutated selection must pass, else every mutant would count as killed."""
+    outcome, took = _pytest(scratch, SELECTION[module][0], 3 * timeout)
+    if outcome != "survived":
+        raise SystemExit(f"{module}: the unmutated selection ({SELECTION[module][0]}) fails ({outcome}); "
+                         "fix it (or --select another) before counting mutants")
+    print(f"  baseline passes in {took:.0f} s", flush=True)
+
+
 def run_c(scratch: Path, module: str, mutants, timeout: float, equivalent: dict) -> list[Result]:
     select = SELECTION[module][0]
+    _baseline(scratch, module, timeout)
     out = []
     for mid, line, start, end, old, new in mutants:
         what = f"{old.strip()} -> {new.strip() or '(removed)'}"
@@ -260,6 +270,7 @@ def _session_rows(session: Path):
 
 def run_python(scratch: Path, module: str, timeout: float, equivalent: dict, sample: int | None,
                rng: random.Random) -> list[Result]:
+    _baseline(scratch, module, timeout)
     session = python_mutants(scratch, module, timeout)
     rows = _session_rows(session)
     if sample is not None and len(rows) > sample:       # mark the ones not drawn as done: skipped

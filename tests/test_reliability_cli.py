@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -152,11 +153,19 @@ def test_a_signal_while_setting_up_skips_the_run(tmp_path, monkeypatch, capsys):
 def test_a_signal_while_finishing_lets_it_finish(tmp_path, monkeypatch, capsys):
     from snake_mj.recording import Recorder
 
-    real = Recorder.close
+    real, real_handle = Recorder.close, cli._Signals._handle
+    handled = threading.Event()
+
+    def handle(self, signum, frame):
+        handled.set()
+        return real_handle(self, signum, frame)
 
     def close(self):
-        os.kill(os.getpid(), signal.SIGINT)     # delivered to this thread before kill() returns
+        os.kill(os.getpid(), signal.SIGINT)
+        assert handled.wait(timeout=WAIT_S)      # the handler ran (in the main thread), then finish
         real(self)
+
+    monkeypatch.setattr(cli._Signals, "_handle", handle)
 
     monkeypatch.setattr(Recorder, "close", close)
     out, summary = tmp_path / "r.rrd", tmp_path / "s.json"
