@@ -272,13 +272,13 @@ def run_python(scratch: Path, module: str, timeout: float, equivalent: dict, sam
                rng: random.Random) -> list[Result]:
     _baseline(scratch, module, timeout)
     session = python_mutants(scratch, module, timeout)
-    rows = _session_rows(session)
+    rows = [r for r in _session_rows(session) if r[5] is None]     # pending: not filtered out
     if sample is not None and len(rows) > sample:       # mark the ones not drawn as done: skipped
         keep = {r[0] for r in rng.sample(rows, sample)}
         con = sqlite3.connect(session)
         con.executemany("INSERT OR REPLACE INTO work_results (job_id, worker_outcome, output, test_outcome, diff)"
                         " VALUES (?, 'SKIPPED', 'not drawn', 'SURVIVED', '')",
-                        [(r[0],) for r in rows if r[0] not in keep and r[5] is None])
+                        [(r[0],) for r in rows if r[0] not in keep])
         con.commit()
         con.close()
     bindir = Path(sys.executable).parent
@@ -358,7 +358,18 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write every result here")
     ap.add_argument("--write-doc", action="store_true", help="write the summary into docs/testing.md")
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy")
+    ap.add_argument("--report", type=Path, nargs="+", metavar="JSON",
+                    help="run nothing: summarize the results of earlier --json files (e.g. runs with different "
+                         "--select), and with --write-doc write them")
     args = ap.parse_args(argv)
+    if args.report:
+        equivalent = json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {}
+        results = [Result(**r) for f in args.report for r in json.loads(f.read_text())]
+        text = summarize(results, equivalent)
+        print(text)
+        if args.write_doc:
+            write_doc(text, "python scripts/mutate_generated.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+        return 0
     modules = args.modules.split(",") if args.modules else list(SELECTION)
     unknown = [m for m in modules if m not in SELECTION]
     if unknown:
