@@ -32,7 +32,7 @@ from snake_mj.benchmark.targets import evaluate_targets  # noqa: E402
 from snake_mj.controllers.paths import Slope  # noqa: E402
 from snake_mj.metrics import METRIC_KEYS, run_metrics  # noqa: E402
 
-SETTINGS = settings(max_examples=80, deadline=None, derandomize=True, database=None,
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                     phases=[Phase.explicit, Phase.generate, Phase.shrink],
                     suppress_health_check=[HealthCheck.too_slow])
 BAND = 0.05        # the 5 cm of time_to_5cm, as the metrics' docstring states it

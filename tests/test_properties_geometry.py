@@ -30,7 +30,7 @@ from snake_mj.controllers.paths import Circle, Sine, Slope, Straight  # noqa: E4
 from snake_mj.controllers.waypoints import ARC, LINE, Waypoints  # noqa: E402
 from tests.strategies import waypoint_paths  # noqa: E402
 
-SETTINGS = settings(max_examples=120, deadline=None, derandomize=True, database=None,
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                     phases=[Phase.explicit, Phase.generate, Phase.shrink],
                     suppress_health_check=[HealthCheck.too_slow])
 

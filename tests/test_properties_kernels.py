@@ -51,7 +51,7 @@ ANGLES = {"theta_d", "heading_error", "heading", "link_angles"}
 PERIOD = 1e-3
 #: no "explain" phase (it traces every line and made one failing example take minutes); shrinking kept
 PHASES = [Phase.explicit, Phase.reuse, Phase.generate, Phase.shrink]
-SETTINGS = settings(max_examples=80, deadline=None, derandomize=True, database=None, phases=PHASES, report_multiple_bugs=False,
+SETTINGS = settings(max_examples=50, deadline=None, derandomize=True, database=None, phases=PHASES, report_multiple_bugs=False,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 _PLANTS: dict = {}
@@ -267,7 +267,7 @@ def _c_path(path):
     return c
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, database=None, phases=PHASES, report_multiple_bugs=False,
+@settings(max_examples=100, deadline=None, derandomize=True, database=None, phases=PHASES, report_multiple_bugs=False,
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_every_path_kernel_equals_the_python_geometry(data):

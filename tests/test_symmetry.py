@@ -18,7 +18,8 @@ that a symmetry of the plane (or of time) maps onto each other.
 
 Tolerances are rounding amplified by the closed loop over the run, about 100x the largest deviation
 measured on any backend (in the comments; m, rad, N m, m/s, rad/s). On the Python backend, which takes
-7-16 s a run here, one rotation is in the default suite and the other cases are marked slow.
+7-16 s a run here, one rotation is in the default suite and the other cases are marked slow; the
+second and third rigid motions run natively by default and on the other backends with -m slow.
 """
 
 from __future__ import annotations
@@ -98,11 +99,12 @@ MOTIONS = [(2.1, (-3.0, 1.5)), (-math.pi / 2, (0.0, 0.0)), (math.pi, (10.0, -7.0
 
 
 def _motion_params():
-    """Every motion on every backend; on the Python backend only the first outside -m slow."""
+    """Every motion on every backend; outside -m slow the first on every backend and the others natively."""
     out = []
     for k, (angle, shift) in enumerate(MOTIONS):
         for p in _backend_params(slow_python=k > 0):
-            out.append(pytest.param(p.values[0], angle, shift, marks=p.marks, id=f"{p.values[0]}-{angle:.3g}"))
+            slow = [pytest.mark.slow] if k > 0 and p.values[0] != "native" and pytest.mark.slow not in p.marks else []
+            out.append(pytest.param(p.values[0], angle, shift, marks=[*p.marks, *slow], id=f"{p.values[0]}-{angle:.3g}"))
     return out
 
 
