@@ -212,9 +212,11 @@ def make_scratch(root: Path) -> Path:
     """A copy of the tracked files of ``root``'s work tree, with the C library built in place."""
     scratch = Path(tempfile.mkdtemp(prefix="snake-mj-mutants-"))
     for rel in tracked_files(root):
-        src = root / rel
-        if src.is_file():
-            dst = scratch / rel
+        src, dst = root / rel, scratch / rel
+        if src.is_symlink():       # snake_mj/controllers -> ../controllers: a link again, not skipped
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.symlink(os.readlink(src), dst)
+        elif src.is_file():
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst)
     if not build(scratch):
