@@ -113,7 +113,7 @@ class Result:
 _COMPARE = {"<=": ["<", ">"], ">=": [">", "<"], "<": ["<=", ">="], ">": [">=", "<="], "==": ["!="], "!=": ["=="]}
 _TOKEN = re.compile(r"(?P<cmp><=|>=|==|!=|(?<![<>\-])[<>](?![<>=]))|(?P<num>(?<![\w.])\d+\.?\d*(?:[eE][-+]?\d+)?"
                     r"(?![\w.]))|(?P<idx>\[(?P<inner>[^\[\]]+)\])|(?P<bin>(?<=[\w)\]] )[+-](?= [\w(]))|"
-                    r"(?P<neg>(?<=[(,=?:] )-(?=[\w(])|(?<=\()-(?=[\w(]))")
+                    r"(?P<neg>(?<=[(,=?:] )-(?=[\w(])|(?<=\()-(?=[\w(])|(?<=return )-(?=[\w(]))")
 
 
 def _code_lines(text: str):
@@ -158,9 +158,10 @@ def _replacements(m: re.Match) -> list[str]:
     return []
 
 
-def c_mutants(module: str) -> list[tuple[str, int, int, int, str, str]]:
-    """(id, line, start, end, old, new) of every generated mutant of a C source."""
-    text = (ROOT / module).read_text()
+def c_mutants(module: str, text: str | None = None) -> list[tuple[str, int, int, int, str, str]]:
+    """(id, line, start, end, old, new) of every generated mutant of a C source (``text``: its text
+    instead of the file's)."""
+    text = (ROOT / module).read_text() if text is None else text
     out = []
     for no, line in _code_lines(text):
         for m in _TOKEN.finditer(line):
