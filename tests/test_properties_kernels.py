@@ -30,10 +30,10 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
+from hypothesis import HealthCheck, Phase, given, reject, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from snake_mj import Plant, SnakeParams, SnakeState, build_model, native  # noqa: E402
+from snake_mj import ParameterError, Plant, SnakeParams, SnakeState, build_model, native  # noqa: E402
 from snake_mj.controllers import (CascadedHeading, ConstantOffset, ConstantRate, IntegralLOS,  # noqa: E402
                                   Lookahead, PathFollowingController, PathTangentialLOS,
                                   SaturatedHeadingPD, Serpenoid, ZeroOffset)
@@ -165,7 +165,13 @@ def _compare_over(make, path, n, sequence, t0):
     params = SnakeParams(n_links=n)
     plant = _plant(n)
     ctl, twin = make(), make()
-    ctl.reset(PERIOD, params)
+    try:
+        ctl.reset(PERIOD, params)
+    except ParameterError as exc:     # e.g. an averaged model without forward speed: refused by both forms
+        with pytest.raises(ParameterError):
+            cc.compile_controller(twin, plant, strict=True).reset(PERIOD)
+        reject()
+        raise AssertionError("unreachable") from exc
     twin.reset(PERIOD, params)
     fast = cc.compile_controller(twin, plant, strict=True)
     fast.reset(PERIOD)
