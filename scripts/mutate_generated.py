@@ -77,7 +77,7 @@ SELECTION = {
     "controllers/cascaded.py": (_LAWS, 0.9),
     "controllers/averaged.py": ("tests/test_laws.py tests/test_equations.py", 0.9),
     "controllers/gait.py": (_LAWS, 0.9),
-    "controllers/pfl.py": ("tests/test_pfl.py tests/test_equations.py", 0.9),
+    "controllers/pfl.py": ("tests/test_pfl.py tests/test_pfl_inverse.py tests/test_equations.py", 0.9),
     "controllers/path_following.py": (_LAWS, 0.9),
     "controllers/parts.py": ("tests/test_registry.py tests/test_equations.py", 0.9),
     "snake_mj/metrics.py": ("tests/test_oracles.py tests/test_benchmark.py tests/test_cli.py", 0.9),
