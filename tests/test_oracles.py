@@ -279,3 +279,59 @@ def test_the_benchmarks_incline_is_downhill_to_the_right_of_the_path(path):
     right = np.array([u[1], -u[0]])
     assert moved @ right > 1e-4 and abs(moved @ u) < 0.05 * (moved @ right)
     assert traj.cross_track[-1] < 0
+
+
+def _cascaded(path, **change):
+    r = {"path": path, "case": "nominal", "law": "cascaded", "status": "".join(["comp", "leted"]),  # not interned
+         LQ: 0.005, "time_to_5cm": 100.0}
+    r.update(change)
+    return r
+
+
+@pytest.mark.parametrize("change,met", [
+    ({}, True),
+    ({"status": "diverged"}, False), ({"status": "stopped"}, False),       # sorts after "completed" too
+    ({"time_to_5cm": 150.0}, False), ({"time_to_5cm": 149.9}, True), ({"time_to_5cm": None}, False),
+    ({LQ: 0.01}, False), ({LQ: 0.0099}, True), ({LQ: None}, False)])
+def test_the_cascaded_target_needs_every_condition_on_both_paths(change, met):
+    """Each condition of the cascaded target flipped on one path (the other passing), by hand: a strict
+    time before the last quarter (150 s of 200), a strict 1 cm, a completed run."""
+    for path in ("straight", "slope"):
+        recs = [_cascaded(path, **change), _cascaded("slope" if path == "straight" else "straight")]
+        assert evaluate_targets(recs, 200.0)["cascaded"]["met"] is met, (path, change)
+    assert evaluate_targets([_cascaded("straight")], 200.0)["cascaded"]["met"] is None     # slope not run
+
+
+def test_the_offset_turn_of_a_trace_is_its_turn_rate_and_speed_after_the_skip():
+    """A trace turning at 0.02 rad/s on a circle at 0.1 m/s from t = 20 s on (something else before):
+    offset_turn gives those two numbers, from the samples after the skip only."""
+    from snake_mj.benchmark.targets import offset_turn
+
+    t = np.arange(0.0, 60.0 + 1e-9, 0.01)
+    rate, speed, r = 0.02, 0.1, 0.1 / 0.02
+    h = np.where(t >= 20.0, 1.0 + rate * (t - 20.0), -5.0 * np.sin(t))
+    ang = rate * (t - 20.0)
+    cm = np.where((t >= 20.0)[:, None], np.stack([r * np.sin(ang), r * (1 - np.cos(ang))], axis=1),
+                  np.stack([np.sin(3 * t), np.cos(t)], axis=1) * 7.0)
+    got_rate, got_speed = offset_turn({"t": t, "heading": h, "cm": cm})
+    assert got_rate == pytest.approx(rate, rel=1e-9)
+    # chords once per second of the arc: 2 r sin(rate / 2) per second (1.7e-5 below the arc's 0.1 m/s)
+    assert got_speed == pytest.approx(2 * r * math.sin(rate / 2), rel=1e-9)
+    assert got_speed == pytest.approx(speed, rel=2e-5)
+
+
+def test_the_diagnostic_runs_are_the_stated_ones():
+    from snake_mj.benchmark.targets import DIAGNOSTIC_DURATION, DIAGNOSTIC_OFFSETS, SENSITIVITY, diagnostic_runs
+
+    quick, full = diagnostic_runs(True), diagnostic_runs(False)
+    offsets = [keys["heading.phi0"] for _, kind, keys in full if kind == "offset"]
+    assert offsets == list(DIAGNOSTIC_OFFSETS) and DIAGNOSTIC_DURATION == 60.0
+    assert all(keys["duration"] == 60.0 and keys["heading"] == "constant" and keys["path"] == "straight"
+               for _, kind, keys in full if kind == "offset")
+    assert [k["heading.phi0"] for _, kind, k in quick if kind == "offset"] == [DIAGNOSTIC_OFFSETS[0]]
+    assert all(k["duration"] == 10.0 for _, _, k in quick)
+    sens = [(k["guidance.distance"], k["heading.k_theta"], k["duration"]) for _, kind, k in full
+            if kind == "sensitivity"]
+    assert sens == [(d, kk, 200.0) for d, kk in SENSITIVITY] and not any(kind == "sensitivity" for _, kind, _ in quick)
+    gait_mean = [k for _, kind, k in full if kind == "gait_mean"]
+    assert len(gait_mean) == 1 and gait_mean[0]["heading.cancel_gait_mean"] is True and gait_mean[0]["duration"] == 200.0
