@@ -81,7 +81,7 @@ SELECTION = {
     "controllers/path_following.py": (_LAWS, 0.9),
     "controllers/parts.py": ("tests/test_registry.py tests/test_equations.py", 0.9),
     "snake_mj/metrics.py": ("tests/test_oracles.py tests/test_benchmark.py tests/test_cli.py", 0.9),
-    "snake_mj/benchmark/targets.py": ("tests/test_oracles.py tests/test_benchmark.py", 0.9),  # and the report
+    "snake_mj/benchmark/targets.py": ("tests/test_oracles.py tests/test_benchmark.py", 0.9),
     "snake_mj/sweep/store.py": ("tests/test_sweep_table.py tests/test_sweep.py", 0.9),
     "snake_mj/recording/text.py": ("tests/test_recording.py tests/test_outputs.py tests/test_cli.py", 0.9),
     "snake_mj/plant.py": (_PLANT + " tests/test_symmetry.py", 0.8),
