@@ -28,6 +28,7 @@ listed in ``docs/mutation_equivalent.json`` with a reason each, by their id, and
     python scripts/mutate_generated.py --modules controllers/pfl.py --write-doc
     python scripts/mutate_generated.py --c-only --sample 200 --seed 1
     python scripts/mutate_generated.py --list --modules snake_mj/_cparts.c   # the mutants, not run
+    python scripts/mutate_generated.py --modules controllers/pfl.py --only @pfl.json  # its survivors again
 
 ``--write-doc`` replaces the section between the markers ``<!-- generated-mutants:begin -->`` and
 ``<!-- generated-mutants:end -->`` of docs/testing.md with the results (per module: mutants, killed,
@@ -270,12 +271,17 @@ def _session_rows(session: Path):
 
 
 def run_python(scratch: Path, module: str, timeout: float, equivalent: dict, sample: int | None,
-               rng: random.Random) -> list[Result]:
+               rng: random.Random, only: set | None = None) -> list[Result]:
     _baseline(scratch, module, timeout)
     session = python_mutants(scratch, module, timeout)
     rows = [r for r in _session_rows(session) if r[5] is None]     # pending: not filtered out
-    if sample is not None and len(rows) > sample:       # mark the ones not drawn as done: skipped
+    if only is not None:
+        keep = {r[0] for r in rows if f"{module}:{r[1]}:{r[2].removeprefix('core/')}:{r[3]}" in only}
+    elif sample is not None and len(rows) > sample:
         keep = {r[0] for r in rng.sample(rows, sample)}
+    else:
+        keep = None
+    if keep is not None:                                # mark the others as done: skipped
         con = sqlite3.connect(session)
         con.executemany("INSERT OR REPLACE INTO work_results (job_id, worker_outcome, output, test_outcome, diff)"
                         " VALUES (?, 'SKIPPED', 'not drawn', 'SURVIVED', '')",
@@ -354,6 +360,8 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true", help="list the C mutants (and count the Python ones); run none")
     ap.add_argument("--sample", type=int, help="at most this many mutants per module, drawn at random")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", help="comma-separated mutant ids (as in the results), or @FILE of a --json's "
+                                   "survivors: run these only")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per mutant's selection")
     ap.add_argument("--select", help="pytest arguments instead of each module's SELECTION (e.g. a quick check)")
     ap.add_argument("--json", type=Path, help="write every result here")
@@ -387,6 +395,12 @@ def main(argv=None) -> int:
             SELECTION[m] = (args.select, SELECTION[m][1])
     equivalent = json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {}
     rng = random.Random(args.seed)
+    only = None
+    if args.only:
+        if args.only.startswith("@"):
+            only = {r["id"] for r in json.loads(Path(args.only[1:]).read_text()) if r["outcome"] == "survived"}
+        else:
+            only = set(args.only.split(","))
     if args.list:
         for m in modules:
             if m.endswith(".c"):
@@ -401,11 +415,13 @@ def main(argv=None) -> int:
             print(f"{m}:", flush=True)
             if m.endswith(".c"):
                 ms = c_mutants(m)
-                if args.sample is not None and len(ms) > args.sample:
+                if only is not None:
+                    ms = [x for x in ms if x[0] in only]
+                elif args.sample is not None and len(ms) > args.sample:
                     ms = sorted(rng.sample(ms, args.sample), key=lambda x: (x[1], x[2]))
                 results += run_c(scratch, m, ms, args.timeout, equivalent)
             else:
-                results += run_python(scratch, m, args.timeout, equivalent, args.sample, rng)
+                results += run_python(scratch, m, args.timeout, equivalent, args.sample, rng, only)
     finally:
         if not args.keep:
             shutil.rmtree(scratch, ignore_errors=True)
