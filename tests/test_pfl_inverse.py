@@ -28,3 +28,14 @@ def test_the_inverse_of_any_spd_matrix(entries, shift):
 def test_a_matrix_that_is_not_positive_definite_is_refused(m):
     with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
         _inv_spd3(m)
+
+
+def test_the_pfl_terms_cannot_be_changed_by_a_caller():
+    """PFLTerms is frozen: a heading law handed the terms cannot alter what the joint law then uses."""
+    import dataclasses
+
+    from snake_mj.controllers.pfl import PFLTerms
+
+    terms = PFLTerms(schur=np.eye(2), offset=np.zeros(2), f_n=0.0, beta=np.zeros(2))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        terms.f_n = 1.0
