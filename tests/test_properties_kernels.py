@@ -312,3 +312,16 @@ def test_the_waypoint_strategy_reaches_arcs_and_the_seam():
          settings=quick)
     find(waypoint_paths(), lambda w: any(abs(math.atan2(r[6], r[5])) > math.pi - 0.05
                                          for r in w.pieces if r[0] != ARC), settings=quick)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None, phases=PHASES)
+@given(amplitude=st.floats(0.1, 1.5), wavelength=st.floats(1.0, 6.0), g=st.floats(-8.0, 8.0),
+       g2=st.floats(-8.0, 8.0), d=st.floats(-3.0, 3.0))
+def test_the_sine_kernels_arc_length_and_lookahead_equal_python(amplitude, wavelength, g, g2, d):
+    """The sine's arc length in C (Carlson's R_F and R_D) and in Python (scipy's ellipeinc) on curved
+    sines only: the path strategy above shrinks towards A = 0, where both are b - a and R_D is never
+    reached (a generated mutant of R_D's last term survived it)."""
+    path = Sine(amplitude=amplitude, wavelength=wavelength)
+    c = _c_path(path)
+    assert c("arc_length", g, g2)[0] == pytest.approx(path.arc_length(g, g2), rel=1e-11, abs=1e-11)
+    assert c("lookahead", g, d)[0] == pytest.approx(float(path.lookahead(g, d)), rel=1e-11, abs=1e-11)
