@@ -368,12 +368,16 @@ def main(argv=None) -> int:
     ap.add_argument("--write-doc", action="store_true", help="write the summary into docs/testing.md")
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy")
     ap.add_argument("--report", type=Path, nargs="+", metavar="JSON",
-                    help="run nothing: summarize the results of earlier --json files (e.g. runs with different "
-                         "--select), and with --write-doc write them")
+                    help="run nothing: summarize the results of earlier --json files (a later file's result of a "
+                         "mutant replaces an earlier one's, e.g. a rerun with --only), and with --write-doc write them")
     args = ap.parse_args(argv)
     if args.report:
         equivalent = json.loads(EQUIVALENT.read_text()) if EQUIVALENT.exists() else {}
-        results = [Result(**r) for f in args.report for r in json.loads(f.read_text())]
+        by_id = {}                    # a later file's result of a mutant replaces an earlier one's (--only)
+        for f in args.report:
+            for r in json.loads(f.read_text()):
+                by_id[r["id"]] = Result(**r)
+        results = list(by_id.values())
         text = summarize(results, equivalent)
         print(text)
         if args.write_doc:
