@@ -377,7 +377,9 @@ def main(argv=None) -> int:
         for f in args.report:
             for r in json.loads(f.read_text()):
                 by_id[r["id"]] = Result(**r)
-        results = list(by_id.values())
+        # the judgments as they are now: a mutant judged equivalent since its run counts as equivalent
+        results = [Result(**{**asdict(r), "outcome": "equivalent"}) if r.id in equivalent else r
+                   for r in by_id.values()]
         text = summarize(results, equivalent)
         print(text)
         if args.write_doc:
