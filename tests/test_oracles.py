@@ -335,3 +335,46 @@ def test_the_diagnostic_runs_are_the_stated_ones():
     assert sens == [(d, kk, 200.0) for d, kk in SENSITIVITY] and not any(kind == "sensitivity" for _, kind, _ in quick)
     gait_mean = [k for _, kind, k in full if kind == "gait_mean"]
     assert len(gait_mean) == 1 and gait_mean[0]["heading.cancel_gait_mean"] is True and gait_mean[0]["duration"] == 200.0
+
+
+def test_the_sensitivity_runs_are_the_benchmark_reports_grid_of_cascaded_ilos():
+    """The diagnostic gain runs are the law ``cascaded-ilos`` of the suite (its keys, feed-forward on) on
+    the sine for 200 s, with the (Delta, k_theta) rows of the committed report's gains table (the default
+    row, 0.25 m and 60, is the suite's own run)."""
+    import re
+    from pathlib import Path
+
+    from snake_mj.benchmark.targets import diagnostic_runs
+
+    law_keys = next(x for x in suite.LAWS if x.name == "cascaded-ilos").keys
+    text = (Path(__file__).resolve().parent.parent / "docs" / "benchmark.md").read_text(encoding="utf-8")
+    rows = {(float(d), float(k)) for d, k in re.findall(r"^\| ([\d.]+) \| (\d+)(?: \(default\))? \| ", text, re.M)}
+    runs = [k for _, kind, k in diagnostic_runs(False) if kind == "sensitivity"]
+    assert {(k["guidance.distance"], k["heading.k_theta"]) for k in runs} | {(0.25, 60.0)} == rows
+    for k in runs:
+        assert {key: k[key] for key in law_keys} == law_keys and k["path"] == "sine" and k["duration"] == 200.0
+
+
+def test_the_measured_words_are_in_millimetres():
+    recs = [{"path": "circle", "case": "nominal", "law": "x", "status": "completed", LQ: 0.0042, "time_to_5cm": 1.0},
+            {"path": "straight", "case": "incline", "law": "ilos-pd", "status": "completed", LQ: 0.003,
+             "time_to_5cm": 1.0},
+            {"path": "straight", "case": "incline", "law": "lookahead-pd", "status": "completed", LQ: 0.025,
+             "time_to_5cm": 1.0}, _cascaded("straight", **{LQ: 0.0071}), _cascaded("slope")]
+    got = evaluate_targets(recs, 200.0)
+    assert got["circle"]["measured"] == "best: x, 4.2 mm"
+    assert got["incline"]["measured"] == "ilos-pd 3 mm, lookahead-pd 25 mm"
+    assert "straight: |e| < 5 cm from t = 100 s, mean 7.1 mm" in got["cascaded"]["measured"]
+
+
+def test_the_offset_turn_skips_the_first_20_s_by_default():
+    """A heading that turns faster and faster: the mean rate from t = 20 s on is (h(60) - h(20)) / 40,
+    which another skip would change."""
+    from snake_mj.benchmark.targets import offset_turn
+
+    t = np.arange(0.0, 60.0 + 1e-9, 0.01)
+    h = 0.001 * t * t
+    cm = np.stack([0.1 * t, np.zeros_like(t)], axis=1)
+    rate, speed = offset_turn({"t": t, "heading": h, "cm": cm})
+    assert rate == pytest.approx(0.001 * (60.0**2 - 20.0**2) / 40.0, rel=1e-9)
+    assert speed == pytest.approx(0.1, rel=1e-9)
