@@ -12,6 +12,7 @@
 * ``cascaded``: the heading law of Liljebäck, Haugstuen and Pettersen's cascaded controller, on the
   averaged model whose constants ``averaged`` computes from the robot and the gait.
 * ``gait``: the serpenoid reference (eq. 28) and the joint PD law (eq. 29).
+* ``policy``: a trained policy (numpy MLP) as the heading law ``policy``, and its observation.
 * ``pfl``: partial feedback linearization (eqs. 17-23) from the plant's mass matrix and bias forces.
 * ``path_following``: all of the above composed into one controller.
 
@@ -32,13 +33,14 @@ from .los import IntegralLOS, PathTangentialLOS
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
 from .pfl import PFLTerms, pfl_terms
+from .policy import PolicyHeading, policy_observation
 from .waypoints import Waypoints
 
 __all__ = ["AveragedModel", "CascadedHeading", "IntegralLOS", "PathTangentialLOS", "averaged_model",
            "KINDS", "Circle", "ConstantOffset", "ConstantRate", "ControlInfo", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
            "HeadingLawSingular", "JointGains", "Lookahead", "Offset", "PFLTerms", "Param", "Part",
-           "PaperHeadingLaw", "Path", "PathFollowingController", "PointLOS", "ReferenceFilter",
+           "PaperHeadingLaw", "Path", "PathFollowingController", "PolicyHeading", "PointLOS", "ReferenceFilter",
            "SaturatedHeadingPD", "Serpenoid", "Setup", "Sine", "Slope", "Straight", "Waypoints", "ZeroOffset",
            "joint_law", "load_plugins", "lookup", "make_heading_law", "make_part", "make_path", "param",
-           "parameters", "pfl_terms", "register", "registered", "wrap_angle"]
+           "parameters", "pfl_terms", "policy_observation", "register", "registered", "wrap_angle"]

@@ -331,7 +331,7 @@ def _load_entry_points() -> None:
 
 def _ensure_stock() -> None:
     # the stock parts register themselves when their modules are imported
-    from . import cascaded, gait, guidance, heading, los, paths, waypoints  # noqa: F401
+    from . import cascaded, gait, guidance, heading, los, paths, policy, waypoints  # noqa: F401
 
 
 def registry_view(kind: str) -> MappingProxyType:
