@@ -189,14 +189,16 @@ def test_rerun_rendering_writes_one_readable_recording_per_episode(tmp_path):
 
     env = PathFollowingEnv(render_mode="rerun", render_dir=tmp_path)
     for seed in (0, 1):
-        env.reset(seed=seed)
+        _, info = env.reset(seed=seed)
         for _ in range(4):
             env.step(np.zeros(1, np.float32))
+    t_end = env._stepper.t
+    assert t_end == pytest.approx(info["t"] + 0.2)
     env.close()
     files = sorted(p.name for p in tmp_path.glob("*.rrd"))
     assert files == ["episode_0000.rrd", "episode_0001.rrd"]
     sig = rrd.read_signals(tmp_path / "episode_0001.rrd")
-    assert sig["t"].size >= 20 and sig["t"][-1] == pytest.approx(0.2)
+    assert sig["t"].size >= 19 and sig["t"][-1] == pytest.approx(t_end) and sig["t"][0] < info["t"] + 0.01
 
 
 def test_rgb_array_renders_with_egl_or_says_what_is_missing():

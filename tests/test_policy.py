@@ -85,7 +85,7 @@ def test_the_part_in_a_run_equals_the_env_driven_by_the_same_policy(tmp_path):
     random_policy(f, seed=4)
     policy = load_policy(f)
     env = PathFollowingEnv()
-    obs, _ = env.reset(seed=0, options={"start_distance": 0.5, "heading": 0.3})
+    obs, first = env.reset(seed=0, options={"start_distance": 0.5, "heading": 0.3, "phase": 1.0})
     start = env._stepper.sim.state
     cms, phis = [env._stepper.sim.state.cm.copy()], []
     for _ in range(20):
@@ -95,10 +95,15 @@ def test_the_part_in_a_run_equals_the_env_driven_by_the_same_policy(tmp_path):
         phis.append(info["phi0"])
         cms.append(env._stepper.sim.state.cm.copy())
     sc = Scenario(heading={"law": "policy", "file": str(f)}, duration=1.0)
-    from snake_mj.sim import simulate
+    from snake_mj.sim import Simulation
 
-    traj = simulate(sc.params(), sc.make_controller(), 1.0, start, sc.timestep, control_period=sc.control_period)
+    sim = Simulation(sc.params(), sc.make_controller(), timestep=sc.timestep, control_period=sc.control_period)
+    sim.reset(start, phase=1.0)
+    assert sim.t == first["t"] > 0   # the same gait phase
+    sim.advance(1.0)
+    traj = sim.finish()
     assert traj.status == "completed" and traj.controller_backend == "mixed"
+    # the env's sim keeps one row per action; this one every control instant from its start
     rows = np.arange(0, 1001, 50)
     np.testing.assert_allclose(traj.cm[rows], np.array(cms), rtol=0, atol=1e-9)
     # the env's offset is float32-rounded by the action space; the part's is the network's in float64

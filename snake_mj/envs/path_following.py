@@ -71,7 +71,7 @@ class Randomization:
     start_distance: tuple = (0.0, 2.0)
     start_direction: tuple = (-math.pi, math.pi)
     heading: tuple = (-math.pi / 2, math.pi / 2)
-    phase: tuple = (0.0, 0.0)
+    phase: tuple = (0.0, 2 * math.pi)
     friction_scale: tuple = (1.0, 1.0)
     mass_scale: tuple = (1.0, 1.0)
 
@@ -280,10 +280,8 @@ class PathFollowingEnv(gym.Env):
             cm = start + d * np.array([math.cos(psi), math.sin(psi)])
             heading = float(path.tangent_angle(0.0)) + draws["heading"]
             state = SnakeState.straight(sc.n_links, cm=cm, heading=heading)
-        omega = getattr(self._stepper.controller.gait, "omega", 0.0)
-        t0 = draws["phase"] / omega if draws["phase"] and omega else 0.0
         self._close_episode()
-        self._stepper.reset(state, t0=t0)
+        self._stepper.reset(state, phase=draws["phase"] if draws["phase"] else None)
         self._episode += 1
         if self.render_mode == "rerun":
             self._open_recorder()

@@ -6,33 +6,21 @@ mode, the serpenoid's amplitude and frequency set by the action too. The whole 1
 gait, joint law (29), PFL (21), friction) stays in C underneath (``controller_backend="auto"``); the
 environment only sets the parts between ``advance`` calls.
 
-``observe()`` gives the signals a heading law receives at the current instant (a ``HeadingContext``,
-without stepping), from which ``controllers.policy.policy_observation`` builds the observation. Where the
-simulation offers ``observe()`` itself it is used; otherwise the context is computed here in Python from
-the state, the path, the guidance (its Python form, with its own memory) and the gait, which is what the
-controller computes at that instant.
+``observe()`` is ``Simulation.observe()``: the signals a heading law receives at the current instant
+(an ``Instant`` with ``HeadingContext``'s fields), without stepping; from it
+``controllers.policy.policy_observation`` builds the observation.
 """
 
 from __future__ import annotations
 
-import inspect
-import math
-
-import numpy as np
-
 from snake_mj.controllers.gait import Serpenoid
-from snake_mj.controllers.guidance import GuidanceContext
-from snake_mj.controllers.heading import ConstantOffset, HeadingContext, wrap_angle
+from snake_mj.controllers.heading import ConstantOffset
+from snake_mj.instant import Instant
 from snake_mj.params import ParameterError
 from snake_mj.sim import Simulation
 
 __all__ = ["Stepper"]
 
-
-def _make(cls, **fields):
-    obj = object.__new__(cls)
-    obj.__dict__.update(fields)
-    return obj
 
 
 class Stepper:
@@ -56,12 +44,6 @@ class Stepper:
                               integrator=self.scenario.integrator, friction=self.scenario.friction,
                               sample_every=sample_every, initial=self.scenario.initial_state())
         self.path = self.scenario.path
-        self._native_observe = hasattr(self.sim, "observe")
-        reset = inspect.signature(self.sim.reset).parameters
-        self._reset_takes_t0 = "t0" in reset
-        self._hint = None
-        self._guidance_mem = None
-        self._t0 = 0.0
 
     # -- acting ----------------------------------------------------------------------------------------
     def set_offset(self, phi0: float) -> None:
@@ -79,19 +61,10 @@ class Stepper:
         self.sim.set_part("gait", Serpenoid(alpha=float(alpha), omega=float(omega), delta=gait.delta))
 
     # -- running ---------------------------------------------------------------------------------------
-    def reset(self, state, t0: float = 0.0) -> None:
-        """Start from ``state`` (a ``SnakeState``) at time ``t0`` [s] (the gait's phase omega t0)."""
-        if t0 != 0.0 and not self._reset_takes_t0:
-            raise ParameterError("phase", t0, "0 (this Simulation cannot start at t0 != 0 yet)")
-        if self._reset_takes_t0:
-            self.sim.reset(state, t0=t0)
-        else:
-            self.sim.reset(state)
-        self._t0 = t0
-        self._hint = None
-        guidance = self.controller.guidance
-        setup = self.controller.setup(self.sim.control_period, self.params.n_links, self.params)
-        self._guidance_mem = guidance.init(setup) if guidance is not None else None
+    def reset(self, state, phase: float | None = None) -> None:
+        """Start from ``state`` (a ``SnakeState``) at t = 0, or at the gait phase ``phase`` [rad]
+        (``Simulation.reset``)."""
+        self.sim.reset(state, phase=phase)
 
     def advance(self, duration: float) -> str:
         """Step ``duration`` seconds; the run's status ("completed" while it runs on)."""
@@ -106,30 +79,6 @@ class Stepper:
     def t(self) -> float:
         return self.sim.t
 
-    def observe(self) -> HeadingContext:
-        """The heading law's context at the current instant (no stepping; ``pfl`` is not available)."""
-        if self._native_observe:
-            return self.sim.observe()
-        plant, controller = self.sim.plant, self.controller
-        cm, heading, q, cmv, hr, qd, _ = plant.state_arrays()
-        t = self.sim.t
-        gamma_c, e = self.path.cross_track(cm, self._hint)
-        self._hint = gamma_c
-        g = controller.guidance(_make(GuidanceContext, t=t, control_period=self.sim.control_period, cm=cm,
-                                      cm_velocity=cmv, heading=heading, heading_rate=hr, path=self.path,
-                                      gamma_closest=gamma_c, cross_track=e), self._guidance_mem)
-        theta_d = float(g.theta_d)
-        return _make(HeadingContext, t=t, control_period=self.sim.control_period, theta_d=theta_d,
-                     theta_d_dot=float(g.theta_d_dot), theta_d_ddot=float(g.theta_d_ddot), heading=heading,
-                     heading_rate=hr, heading_error=float(wrap_angle(theta_d - heading)), cross_track=float(e),
-                     gamma_closest=float(gamma_c), cm=cm, cm_velocity=cmv, q=q, q_dot=qd,
-                     gait=controller.gait(t, q.size), gait_part=controller.gait,
-                     joint_gains=controller.joint_gains, robot=self.params, pfl=_no_pfl)
-
-
-def _no_pfl():
-    raise RuntimeError("the environment's observation has no PFL terms")
-
-
-def finite(x: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(x))) and not math.isnan(float(np.sum(x)))
+    def observe(self) -> Instant:
+        """The heading law's inputs at the current instant, without stepping (``Simulation.observe``)."""
+        return self.sim.observe()
