@@ -101,14 +101,17 @@ def test_reset_options_override_each_draw_and_the_draws_come_from_np_random():
     np.testing.assert_allclose(env._stepper.sim.state.cm, env.scenario.initial_state().cm)
 
 
-def test_friction_and_mass_randomisation_change_the_plant_not_the_controllers_model():
+def test_friction_and_mass_randomisation_change_the_plant_and_the_mass_of_the_model():
     env = PathFollowingEnv(randomize={"friction_scale": (0.5, 1.5), "mass_scale": (0.8, 1.2)})
     _, info = env.reset(seed=4)
     fs, ms = info["start"]["friction_scale"], info["start"]["mass_scale"]
     assert 0.5 <= fs <= 1.5 and fs != 1.0 and 0.8 <= ms <= 1.2
     p = env._stepper.sim.params
     assert p.c_n == pytest.approx(20.0 * fs) and p.link_mass == pytest.approx(0.1 * ms)
-    assert env._stepper.controller.robot.c_n == 20.0
+    model = env._stepper.controller.robot
+    assert model.c_n == 20.0 and model.link_mass == pytest.approx(0.1 * ms)
+    env.reset(seed=5, options={"friction_scale": 1.0, "mass_scale": 1.0})
+    assert env._stepper.sim.params == env.scenario.params()
 
 
 def test_leaving_the_corridor_terminates_and_a_time_limit_truncates():

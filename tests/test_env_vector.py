@@ -15,11 +15,11 @@ B, STEPS, LIMIT = 3, 9, 4
 KW = {"scenario": {"path": "straight"}, "randomize": {"phase": (0.0, 0.0)}}
 
 
-def single_runs(seed, actions):
+def single_runs(seed, actions, kw=KW):
     """What B single envs (gym.make with the time limit) give, autoreset by hand as NEXT_STEP does."""
     out = []
     for i in range(B):
-        env = gym.make(ENV_ID, max_episode_steps=LIMIT, **KW)
+        env = gym.make(ENV_ID, max_episode_steps=LIMIT, **kw)
         obs, _ = env.reset(seed=seed + i)
         rows, done = [], False
         for a in actions[:, i]:
@@ -45,17 +45,23 @@ def test_make_vec_uses_the_native_vector_env_with_next_step_autoreset():
     venv.close()
 
 
-def test_each_vector_env_equals_its_single_env_through_truncation_and_autoreset():
-    actions = np.random.default_rng(1).uniform(-1, 1, size=(STEPS, B, 1)).astype(np.float32)
+RANDOMISED = {"scenario": {"path": "circle"}, "randomize": {"friction_scale": (0.7, 1.3), "mass_scale": (0.9, 1.1)},
+              "action_mode": "offset+gait"}
+
+
+@pytest.mark.parametrize("kw", [KW, RANDOMISED], ids=["straight", "randomised-robot-offset+gait"])
+def test_each_vector_env_equals_its_single_env_through_truncation_and_autoreset(kw):
+    k = 1 if kw is KW else 3
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(STEPS, B, k)).astype(np.float32)
     venv = gym.make_vec(ENV_ID, num_envs=B, vectorization_mode="vector_entry_point", max_episode_steps=LIMIT,
-                        **KW)
+                        **kw)
     obs0, _ = venv.reset(seed=10)
     got = []
     for a in actions:
         obs, r, term, trunc, info = venv.step(a)
         got.append((obs, r, term, trunc))
     venv.close()
-    want = single_runs(10, actions)
+    want = single_runs(10, actions, kw)
     for k in range(STEPS):
         for i in range(B):
             o, r, te, tr = want[i][k]

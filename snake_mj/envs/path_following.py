@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from pathlib import Path as FsPath
 
 import gymnasium as gym
@@ -63,9 +63,10 @@ class Randomization:
 
     The CM starts at p_d(0) + d (cos psi, sin psi), d in ``start_distance`` [m], psi in
     ``start_direction`` [rad]; the snake starts straight and at rest with heading theta_bar(0) = the
-    path's tangent angle at p_d(0) + ``heading`` [rad]; the gait starts at phase omega t0 in ``phase``
-    [rad]; the plant's c_t, c_n are scaled by ``friction_scale`` and the link mass by ``mass_scale`` (the
-    controller's model stays the nominal robot). A range (x, x) is no draw.
+    path's tangent angle at p_d(0) + ``heading`` [rad]; the gait starts at the phase ``phase`` [rad]
+    (``Simulation.reset(phase=)``: the control instant nearest to phase / omega); the plant's c_t, c_n are
+    scaled by ``friction_scale`` (a friction mismatch: the controller's model keeps the nominal friction)
+    and the robot's link mass by ``mass_scale`` (the controller's model too). A range (x, x) is no draw.
     """
 
     start_distance: tuple = (0.0, 2.0)
@@ -221,7 +222,7 @@ class PathFollowingEnv(gym.Env):
         every = self.hold if render_mode != "rerun" else max(1, int(round(0.01 / self.scenario.control_period)))
         self._every = every
         self._stepper = Stepper(self.scenario, sample_every=every)
-        self._scales = (1.0, 1.0)
+        self._episode_key, self._episode_sc = None, None
         self._recorder = None
         self._renderer = None
         self._episode = -1
@@ -254,6 +255,20 @@ class PathFollowingEnv(gym.Env):
             return float(v)
         return drawn
 
+    def episode_scenario(self, friction_scale: float = 1.0, mass_scale: float = 1.0) -> Scenario:
+        """The scenario of an episode: the env's, with the plant's c_t, c_n scaled by ``friction_scale``
+        (as a friction mismatch: the controller's model keeps the nominal friction) and the link mass by
+        ``mass_scale`` (the robot's: the controller's model has it too)."""
+        if friction_scale == 1.0 and mass_scale == 1.0:
+            return self.scenario
+        sc = self.scenario
+        key = (friction_scale, mass_scale)
+        if self._episode_key != key:
+            self._episode_key = key
+            self._episode_sc = sc.replace(friction_mismatch=(1.0 + sc.friction_mismatch) * friction_scale - 1.0,
+                                          link_mass=sc.link_mass * mass_scale)
+        return self._episode_sc
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
@@ -264,14 +279,8 @@ class PathFollowingEnv(gym.Env):
         # every draw is taken, in this order, whatever is overridden (a seed gives the same stream)
         draws = {name: self._draw(name, options) for name in
                  ("start_distance", "start_direction", "heading", "phase", "friction_scale", "mass_scale")}
-        scales = (draws["friction_scale"], draws["mass_scale"])
-        if scales != self._scales:
-            p = sc.params()
-            params = replace(p, c_t=p.c_t * scales[0], c_n=p.c_n * scales[0], link_mass=p.link_mass * scales[1]) \
-                if scales != (1.0, 1.0) else None
-            self._stepper = Stepper(sc, sample_every=self._every, params=params)
-            self._scales = scales
-        path = self._stepper.path
+        episode = self.episode_scenario(draws["friction_scale"], draws["mass_scale"])
+        path = episode.path
         if options.get("scenario_start"):
             state = sc.initial_state()
         else:
@@ -281,7 +290,7 @@ class PathFollowingEnv(gym.Env):
             heading = float(path.tangent_angle(0.0)) + draws["heading"]
             state = SnakeState.straight(sc.n_links, cm=cm, heading=heading)
         self._close_episode()
-        self._stepper.reset(state, phase=draws["phase"] if draws["phase"] else None)
+        self._stepper.reset(state, phase=draws["phase"] if draws["phase"] else None, scenario=episode)
         self._episode += 1
         if self.render_mode == "rerun":
             self._open_recorder()

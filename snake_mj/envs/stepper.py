@@ -1,14 +1,20 @@
-"""The one place where the environments touch the simulation: a ``Simulation`` driven by actions.
+"""The one place where the environments touch the simulation: a snake driven by actions.
 
-``Stepper(scenario)`` keeps a ``snake_mj.Simulation`` of the scenario's robot and controller alive, with
-the heading law replaced by a held offset (``ConstantOffset``: the action) and, in the ``offset+gait``
-mode, the serpenoid's amplitude and frequency set by the action too. The whole 1 kHz stack (guidance,
-gait, joint law (29), PFL (21), friction) stays in C underneath (``controller_backend="auto"``); the
-environment only sets the parts between ``advance`` calls.
+A stepper keeps a scenario's robot and controller alive, with the heading law replaced by a held offset
+(``ConstantOffset``: the action) and, in the ``offset+gait`` mode, the serpenoid's amplitude and
+frequency set by the action too. The whole 1 kHz stack (guidance, gait, joint law (29), PFL (21),
+friction) stays in C underneath; the environment only sets parts between advances. Two backends with
+one interface:
 
-``observe()`` is ``Simulation.observe()``: the signals a heading law receives at the current instant
-(an ``Instant`` with ``HeadingContext``'s fields), without stepping; from it
-``controllers.policy.policy_observation`` builds the observation.
+* ``Stepper``: a ``snake_mj.Simulation`` (the single environment);
+* ``BatchStepper``: snake i of a ``snake_mj.batch.SimulationBatch`` shared by a ``StepperGroup`` (the
+  vector environment: all snakes advance together on MuJoCo's batch threads, each equal bit for bit to
+  its own ``Simulation``).
+
+``observe()`` is ``Simulation.observe()`` (or the batch's): the signals a heading law receives at the
+current instant (an ``Instant`` with ``HeadingContext``'s fields), without stepping; from it
+``controllers.policy.policy_observation`` builds the observation. ``reset(state, phase, scenario)``
+starts a new episode, on another scenario (a randomised robot) where given.
 """
 
 from __future__ import annotations
@@ -19,30 +25,38 @@ from snake_mj.instant import Instant
 from snake_mj.params import ParameterError
 from snake_mj.sim import Simulation
 
-__all__ = ["Stepper"]
+__all__ = ["BatchStepper", "Stepper", "StepperGroup", "acting"]
 
+
+def acting(scenario):
+    """The scenario the stepper runs: ``scenario`` with the heading law a held offset."""
+    return scenario.replace(heading="constant")
+
+
+def _gait(current, alpha: float, omega: float) -> Serpenoid:
+    if not isinstance(current, Serpenoid):
+        raise ParameterError("action_mode", "offset+gait", f"a scenario with the serpenoid gait (it has "
+                             f"{current.name!r})")
+    return Serpenoid(alpha=float(alpha), omega=float(omega), delta=current.delta)
 
 
 class Stepper:
-    """A scenario's simulation, stepped by an agent; see the module docstring.
+    """A scenario's ``Simulation``, stepped by an agent; see the module docstring.
 
     Args:
         scenario: a ``snake_mj.scenario.Scenario`` (its heading law is replaced by the action's offset).
         sample_every: rows of the sample table kept (every ``sample_every``-th control instant).
-        params: the plant (``SnakeParams``) if it differs from ``scenario.params()`` (randomisation).
     """
 
-    def __init__(self, scenario, *, sample_every: int = 1, params=None):
-        self.scenario = scenario.replace(heading="constant")
-        self.params = params if params is not None else self.scenario.params()
-        controller = self.scenario.make_controller()
-        if params is not None:   # the controller's model stays the scenario's nominal robot
-            controller.robot = self.scenario.controller_params()
-        self.controller = controller
-        self.sim = Simulation(self.params, controller, timestep=self.scenario.timestep,
-                              control_period=self.scenario.control_period,
-                              integrator=self.scenario.integrator, friction=self.scenario.friction,
-                              sample_every=sample_every, initial=self.scenario.initial_state())
+    def __init__(self, scenario, *, sample_every: int = 1):
+        self._sample_every = sample_every
+        self._build(scenario)
+
+    def _build(self, scenario) -> None:
+        self.base = scenario
+        self.scenario = acting(scenario)
+        self.sim = self.scenario.simulation(sample_every=self._sample_every)
+        self.controller = self.sim.controller
         self.path = self.scenario.path
 
     # -- acting ----------------------------------------------------------------------------------------
@@ -54,16 +68,16 @@ class Stepper:
         """The serpenoid's amplitude [rad] and angular frequency [rad/s] from the current instant on
         (delta kept). S(t) = alpha sin(omega t + (i - 1) delta) is evaluated at the run's time t, so a new
         omega also shifts the gait's phase."""
-        gait = self.controller.gait
-        if not isinstance(gait, Serpenoid):
-            raise ParameterError("action_mode", "offset+gait", f"a scenario with the serpenoid gait (it has "
-                                 f"{gait.name!r})")
-        self.sim.set_part("gait", Serpenoid(alpha=float(alpha), omega=float(omega), delta=gait.delta))
+        self.sim.set_part("gait", _gait(self.controller.gait, alpha, omega))
 
     # -- running ---------------------------------------------------------------------------------------
-    def reset(self, state, phase: float | None = None) -> None:
+    def reset(self, state, phase: float | None = None, scenario=None) -> None:
         """Start from ``state`` (a ``SnakeState``) at t = 0, or at the gait phase ``phase`` [rad]
-        (``Simulation.reset``)."""
+        (``Simulation.reset``); on ``scenario`` (rebuilt only if it differs from the current one)."""
+        if scenario is not None and scenario != self.base:
+            recorder = self.sim.recorder
+            self._build(scenario)
+            self.sim.recorder = recorder
         self.sim.reset(state, phase=phase)
 
     def advance(self, duration: float) -> str:
@@ -82,3 +96,76 @@ class Stepper:
     def observe(self) -> Instant:
         """The heading law's inputs at the current instant, without stepping (``Simulation.observe``)."""
         return self.sim.observe()
+
+
+class StepperGroup:
+    """B snakes in one ``SimulationBatch`` (``nthread`` C threads); ``steppers[i]`` drives snake i."""
+
+    def __init__(self, scenarios, *, nthread: int = 0):
+        from snake_mj.batch import SimulationBatch
+
+        self.bases = list(scenarios)
+        self.batch = SimulationBatch([acting(s) for s in self.bases], nthread=nthread)
+        self.steppers = [BatchStepper(self, i) for i in range(len(self.bases))]
+        self._instants: list | None = None
+
+    def advance(self, duration: float) -> None:
+        """Every running snake ``duration`` seconds further (no samples kept)."""
+        self._instants = None
+        self.batch.advance(duration, record_every=0)
+
+    def instant(self, i: int) -> Instant:
+        if self._instants is None:
+            self._instants = self.batch.observe()
+        return self._instants[i]
+
+    def changed(self) -> None:
+        self._instants = None
+
+    def close(self) -> None:
+        self.batch.close()
+
+
+class BatchStepper:
+    """Snake i of a ``StepperGroup``, with ``Stepper``'s interface (``advance`` goes through the group:
+    the vector env advances all snakes at once)."""
+
+    def __init__(self, group: StepperGroup, i: int):
+        self.group, self.i = group, i
+        self.base = group.bases[i]
+        self.path = acting(self.base).path
+
+    @property
+    def controller(self):
+        return self.group.batch.controllers[self.i]
+
+    def set_offset(self, phi0: float) -> None:
+        self.group.batch.set_part(self.i, "heading", ConstantOffset(phi0=float(phi0)))
+        self.group.changed()
+
+    def set_gait(self, alpha: float, omega: float) -> None:
+        self.group.batch.set_part(self.i, "gait", _gait(self.controller.gait, alpha, omega))
+        self.group.changed()
+
+    def reset(self, state, phase: float | None = None, scenario=None) -> None:
+        if scenario is not None and scenario != self.base:
+            self.base = scenario
+            self.path = acting(scenario).path
+            self.group.batch.reset(self.i, state, phase=phase, scenario=acting(scenario))
+        else:
+            self.group.batch.reset(self.i, state, phase=phase)
+        self.group.changed()
+
+    def advance(self, duration: float) -> str:
+        raise RuntimeError("a batch snake advances with its group (StepperGroup.advance)")
+
+    @property
+    def status(self) -> str:
+        return self.group.batch.status[self.i]
+
+    @property
+    def t(self) -> float:
+        return float(self.group.batch.t[self.i])
+
+    def observe(self) -> Instant:
+        return self.group.instant(self.i)

@@ -11,9 +11,11 @@ its first observation with reward 0 and terminated = truncated = False. ``reset(
 with s + i (or a list of seeds); ``reset(options=...)`` passes the options to every env, and
 ``options={"reset_mask": mask}`` resets only the envs of the mask.
 
-All snakes live in this process and step one after another in C (the 1 kHz stack runs inside MuJoCo's
-step, no Python per physics step); ``advance`` is the one place that steps them, to be backed by the
-stepping batch of ``snake_mj.batch`` (C threads) once it exists.
+The snakes are one ``snake_mj.batch.SimulationBatch`` (``envs.stepper.StepperGroup``): every action
+period they advance together on ``nthread`` MuJoCo batch threads, each snake's 1 kHz stack in C inside its
+step, each equal bit for bit to its own ``Simulation``; Python runs once per action and snake (set the
+offset, observe, reward). An env that autoresets is advanced with the others and then reset, so its
+episode starts exactly as a single env's does.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from gymnasium.vector.utils import batch_space
 from snake_mj.params import ParameterError
 
 from .path_following import PathFollowingEnv
+from .stepper import StepperGroup
 
 __all__ = ["PathFollowingVectorEnv"]
 
@@ -36,12 +39,13 @@ class PathFollowingVectorEnv(VectorEnv):
         num_envs: B >= 1.
         max_episode_steps: truncate an episode after this many actions (None: never; ``make_vec``
             passes the registered 1000).
+        nthread: threads of the batch (default 2; 0: all CPUs).
         **kwargs: the arguments of ``PathFollowingEnv`` (one scenario for all, e.g. a dict).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, **kwargs):
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, nthread: int = 2, **kwargs):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ParameterError("num_envs", num_envs, "an integer >= 1")
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or
@@ -54,6 +58,9 @@ class PathFollowingVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.envs = [PathFollowingEnv(**kwargs) for _ in range(self.num_envs)]
+        self.group = StepperGroup([env.scenario for env in self.envs], nthread=nthread)
+        for env, stepper in zip(self.envs, self.group.steppers):
+            env._stepper = stepper
         first = self.envs[0]
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
@@ -99,17 +106,14 @@ class PathFollowingVectorEnv(VectorEnv):
         terminated = np.zeros(B, dtype=bool)
         truncated = np.zeros(B, dtype=bool)
         infos: dict = {}
-        stepping = []
-        for i, env in enumerate(self.envs):
-            if self._autoreset[i]:
-                self._obs[i], info = env.reset()
-                self._steps[i] = 0
-                infos = self._add_info(infos, info, i)
-            else:
-                stepping.append((i, *env._act(actions[i])))
-        statuses = self._advance([i for i, *_ in stepping])
-        for (i, a, values), status in zip(stepping, statuses):
-            obs, rewards[i], terminated[i], _, info = self.envs[i]._outcome(a, values, status)
+        stepping = [(i, *env._act(actions[i])) for i, env in enumerate(self.envs) if not self._autoreset[i]]
+        self.group.advance(self.envs[0].dt)
+        for i in np.flatnonzero(self._autoreset):   # after the advance: the episode starts as a single env's
+            self._obs[i], info = self.envs[i].reset()
+            self._steps[i] = 0
+            infos = self._add_info(infos, info, i)
+        for i, a, values in stepping:
+            obs, rewards[i], terminated[i], _, info = self.envs[i]._outcome(a, values, self.envs[i]._stepper.status)
             self._obs[i] = obs
             self._steps[i] += 1
             # as gymnasium's TimeLimit on a single env: truncated once the count is reached
@@ -118,10 +122,7 @@ class PathFollowingVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
 
-    def _advance(self, indices: list[int]) -> list[str]:
-        """Advance the snakes ``indices`` by one action period; their statuses."""
-        return [self.envs[i]._stepper.advance(self.envs[i].dt) for i in indices]
-
     def close_extras(self, **kwargs) -> None:
         for env in self.envs:
             env.close()
+        self.group.close()
