@@ -2,7 +2,8 @@
 
 ``python -m snake_mj.learn --out DIR [--seed S] [--timesteps T] [--num-envs B] [--scenario FILE]``
 trains stable-baselines3's PPO (CPU torch, one torch thread) on ``snake_mj/PathFollowing-v0`` in the
-``offset`` action mode (phi0 at 20 Hz), vectorised over B envs with SB3's normalisation of the
+``offset`` action mode (phi0 at 20 Hz), vectorised over B envs (the native vector env on one
+``SimulationBatch``, through an SB3 ``VecEnv`` adapter), with SB3's normalisation of the
 observation and the reward, seeded by S (the envs are seeded S, S + 1, ...; SB3 and torch by S), and
 writes into DIR:
 
@@ -91,6 +92,64 @@ def export_policy(model, vecnormalize, path, *, n_links: int, phi0_max: float, p
                 settings=settings)
 
 
+def sb3_vec_env(venv):
+    """An SB3 ``VecEnv`` over a Gymnasium vector env with next-step autoreset (``PathFollowingVectorEnv``):
+    SB3's own convention, an ended env reset in the same step (its last observation in
+    ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]``), by a ``reset_mask`` reset of the
+    ended envs (so the vector env does not autoreset them again)."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class GymnasiumVectorEnv(VecEnv):
+        def __init__(self, v):
+            self.v = v
+            super().__init__(v.num_envs, v.single_observation_space, v.single_action_space)
+
+        def reset(self):
+            seeds = list(self._seeds) if any(s is not None for s in self._seeds) else None
+            obs, _ = self.v.reset(seed=seeds)
+            self._reset_seeds()
+            self._reset_options()
+            return obs
+
+        def step_async(self, actions) -> None:
+            self._actions = np.asarray(actions).reshape(self.v.action_space.shape)
+
+        def step_wait(self):
+            obs, rewards, term, trunc, infos = self.v.step(self._actions)
+            done = term | trunc
+            keys = [k for k, v in infos.items() if not k.startswith("_") and not isinstance(v, dict)]
+            out = [{k: infos[k][i] for k in keys if infos[f"_{k}"][i]} for i in range(self.num_envs)]
+            for i in range(self.num_envs):
+                out[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                if done[i]:
+                    out[i]["terminal_observation"] = obs[i].copy()
+            if done.any():
+                fresh, _ = self.v.reset(options={"reset_mask": done})
+                obs[done] = fresh[done]
+            return obs, rewards.astype(np.float32), done, out
+
+        def close(self) -> None:
+            self.v.close()
+
+        def _which(self, indices):
+            return [self.v.envs[i] for i in self._get_indices(indices)]
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(e, attr_name) for e in self._which(indices)]
+
+        def set_attr(self, attr_name, value, indices=None) -> None:
+            for e in self._which(indices):
+                setattr(e, attr_name, value)
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            return [getattr(e, method_name)(*args, **kwargs) for e in self._which(indices)]
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False for _ in self._which(indices)]
+
+    return GymnasiumVectorEnv(venv)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m snake_mj.learn", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, metavar="DIR", help="directory for policy.npz, the curve, settings")
@@ -103,6 +162,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=DEFAULTS["batch_size"])
     p.add_argument("--episode-steps", type=int, default=DEFAULTS["episode_steps"],
                    help=f"actions per training episode (default {DEFAULTS['episode_steps']}, 30 s at 20 Hz)")
+    p.add_argument("--vec", choices=("batch", "dummy"), default="batch",
+                   help="batch (default): the native vector env on one SimulationBatch (2 C threads); dummy: "
+                        "SB3's DummyVecEnv of single envs")
     p.add_argument("--scenario", metavar="FILE", help="TOML scenario of the env (default: the paper's, slope path)")
     p.add_argument("--eval-duration", type=float, default=DEFAULTS["eval_duration"],
                    help="simulated seconds of each evaluation run (0: no evaluation)")
@@ -168,12 +230,12 @@ def train(args) -> dict:
     scenario = make_scenario(args.scenario) if args.scenario else make_scenario(None)
     env_kwargs = {"scenario": scenario.to_dict(), "randomize": {"start_distance": DEFAULTS["start_distance"]}}
 
-    def maker(i):
-        def make():
-            return gymnasium.make(ENV_ID, max_episode_steps=args.episode_steps, **env_kwargs)
-        return make
-
-    venv = DummyVecEnv([maker(i) for i in range(args.num_envs)])
+    if args.vec == "batch":   # one SimulationBatch on 2 C threads
+        venv = sb3_vec_env(gymnasium.make_vec(ENV_ID, num_envs=args.num_envs, vectorization_mode="vector_entry_point",
+                                              max_episode_steps=args.episode_steps, **env_kwargs))
+    else:
+        venv = DummyVecEnv([lambda: gymnasium.make(ENV_ID, max_episode_steps=args.episode_steps, **env_kwargs)
+                            for _ in range(args.num_envs)])
     venv.seed(args.seed)
     venv = VecNormalize(VecMonitor(venv, info_keywords=("cross_track",)), norm_obs=True, norm_reward=True,
                         clip_obs=10.0, gamma=DEFAULTS["gamma"])
@@ -204,11 +266,12 @@ def train(args) -> dict:
     model.learn(total_timesteps=args.timesteps, callback=Curve(), progress_bar=False)
     bar.close()
     wall = time.perf_counter() - started
-    env0 = venv.venv.envs[0].unwrapped if hasattr(venv, "venv") else None
+    inner = venv.venv.venv   # VecNormalize(VecMonitor(...))
+    env0 = inner.v.envs[0] if args.vec == "batch" else inner.envs[0].unwrapped
     settings = {
         "command": "python -m snake_mj.learn " + " ".join(shlex.quote(a) for a in args.argv),
         "seed": args.seed, "timesteps": args.timesteps, "num_envs": args.num_envs,
-        "episode_steps": args.episode_steps, "algorithm": "PPO", "hyperparameters": hyper,
+        "episode_steps": args.episode_steps, "vec": args.vec, "algorithm": "PPO", "hyperparameters": hyper,
         "env": {"id": ENV_ID, "action_mode": "offset", "control_rate": env0.control_rate,
                 "phi0_max": env0.phi0_max, **env_kwargs},
         "versions": {"snake_mj": snake_mj.__version__, "stable_baselines3": stable_baselines3.__version__,

@@ -48,6 +48,7 @@ def test_the_exported_policy_equals_sb3s_deterministic_action(tmp_path):
     assert policy.obs_clip == 3.0 and not np.allclose(policy.obs_mean, 0.0)
 
 
+@pytest.mark.slow   # two trainings in fresh processes: ~40 s
 def test_the_learn_command_on_a_tiny_budget_writes_everything_and_is_seeded(tmp_path):
     def run(out):
         cmd = [sys.executable, "-m", "snake_mj.learn", "--out", str(out), "--seed", "3", "--timesteps", "256",
@@ -71,3 +72,38 @@ def test_the_learn_command_on_a_tiny_budget_writes_everything_and_is_seeded(tmp_
     b = run(tmp_path / "b")
     for wa, wb in zip(a.weights, b.weights):
         np.testing.assert_array_equal(wa, wb)   # same seed, same policy
+
+
+def test_the_sb3_adapter_of_the_vector_env_equals_sb3s_dummy_vec_env_of_single_envs():
+    """Same-step autoreset (SB3's convention) on the next-step vector env: observations, rewards, dones,
+    terminal observations and truncation flags as DummyVecEnv gives them over single envs."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    import snake_mj.envs  # noqa: F401
+    from snake_mj.learn import sb3_vec_env
+
+    kw = {"scenario": {"path": "straight"}, "max_episode_steps": 3}
+    a = sb3_vec_env(gym.make_vec("snake_mj/PathFollowing-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                                 **kw))
+    b = DummyVecEnv([lambda: gym.make("snake_mj/PathFollowing-v0", **kw) for _ in range(2)])
+    a.seed(4)
+    b.seed(4)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    actions = np.random.default_rng(2).uniform(-1, 1, size=(7, 2, 1)).astype(np.float32)
+    dones = []
+    for act in actions:
+        oa, ra, da, ia = a.step(act)
+        ob, rb, db, ib = b.step(act)
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(da, db)
+        dones.append(db.copy())
+        for x, y in zip(ia, ib):
+            assert x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
+            assert x["cross_track"] == y["cross_track"]
+            if "terminal_observation" in y:
+                np.testing.assert_array_equal(x["terminal_observation"], y["terminal_observation"])
+    assert [d.all() for d in dones] == [False, False, True, False, False, True, False]   # the 3-step limit
+    a.close()
+    b.close()
