@@ -130,3 +130,14 @@ def test_the_policy_runs_from_the_command_line(tmp_path):
 
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["status"] == "completed"
+
+
+def test_the_policy_runs_from_a_toml_scenario(tmp_path):
+    f = tmp_path / "policy.npz"
+    random_policy(f, seed=5)
+    toml = tmp_path / "run.toml"
+    toml.write_text(f'duration = 0.2\n[heading]\nlaw = "policy"\nfile = "{f}"\n[path]\nname = "circle"\n')
+    sc = Scenario.from_toml(toml)
+    assert sc.heading.name == "policy" and sc.heading.file == str(f)
+    traj = sc.simulate()
+    assert traj.status == "completed" and np.isfinite(traj.signal("phi0")).all()
