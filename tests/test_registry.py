@@ -24,7 +24,7 @@ from snake_mj.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 FORBIDDEN = {"model", "plant", "native", "friction", "sim", "batch", "recording", "rrd", "scenario", "run",
-             "sweep", "reproduce", "benchmark", "ccontrol", "trajectory"}
+             "sweep", "reproduce", "benchmark", "ccontrol", "trajectory", "envs", "learn"}
 
 
 def test_controllers_import_no_mujoco_and_no_plant_module():
@@ -54,7 +54,7 @@ def test_no_module_of_controllers_imports_the_plant_or_reads_private_attributes(
 
 
 def test_the_loop_and_the_plant_import_no_application_module():
-    applications = {"run", "reproduce", "benchmark", "sweep", "scenario"}
+    applications = {"run", "reproduce", "benchmark", "sweep", "scenario", "envs", "learn"}
     for name in ("sim", "batch", "ccontrol", "plant", "model", "native", "friction", "trajectory", "signals",
                  "state", "params", "metrics"):
         tree = ast.parse((ROOT / "snake_mj" / f"{name}.py").read_text())
