@@ -230,3 +230,24 @@ def test_rgb_array_renders_with_egl_or_says_what_is_missing():
             assert out.stdout.split() == ["image", "(48,", "64,", "3)", "uint8", "1"]
         else:
             assert out.stdout.split() == ["error", "True"], out.stdout + out.stderr
+
+
+def test_the_pd_law_fed_through_the_action_follows_the_path_and_outscores_no_steering():
+    """The action's sign and scale are the heading law's: phi0 = -sat(0.6 theta~) (the default pd law,
+    as a policy of the observation) brings the snake onto the path; phi0 = 0 does not."""
+    def episode(policy):
+        env = PathFollowingEnv(scenario={"path": "straight"})
+        obs, _ = env.reset(seed=0, options={"start_distance": 1.0, "start_direction": math.pi / 2 + 0.785,
+                                            "heading": 0.5, "phase": 0.0})
+        total = 0.0
+        for _ in range(400):   # 20 s
+            obs, r, term, trunc, info = env.step(np.array([policy(obs)], np.float32))
+            total += r
+            assert not term
+        return total, abs(info["cross_track"])
+
+    s = PathFollowingEnv().observation_structure["heading_error"]
+    pd = episode(lambda o: -np.clip(0.6 * math.atan2(o[s][0], o[s][1]) / (math.pi / 4), -1, 1))
+    zero = episode(lambda o: 0.0)
+    assert pd[1] < 0.1 < zero[1]
+    assert pd[0] > zero[0]
