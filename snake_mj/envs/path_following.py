@@ -163,8 +163,9 @@ class PathFollowingEnv(gym.Env):
         randomize: a dict or ``Randomization`` of the reset's ranges.
         corridor: |e| beyond this [m] terminates the episode (default 5).
         render_mode: None, ``"rerun"`` (one ``.rrd`` per episode in ``render_dir``, written by the
-            project's recorder: viewer-readable as the CLI's) or ``"rgb_array"`` (``mujoco.Renderer``;
-            needs a GL backend, e.g. ``MUJOCO_GL=egl``).
+            project's recorder: viewer-readable as the CLI's) or ``"rgb_array"`` (``mujoco.Renderer``: a
+            top view 2.5 m above the CM with 4 m of the path as a yellow line; needs a GL backend, e.g.
+            ``MUJOCO_GL=egl``).
         render_dir: where the ``rerun`` mode writes ``episode_0000.rrd``, ... (default ``runs/env``).
         width, height: the ``rgb_array`` image size [px].
 
@@ -398,12 +399,27 @@ class PathFollowingEnv(gym.Env):
         mujoco.mj_forward(m, d)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cm = self._ctx.cm if self._ctx is not None else np.zeros(2)
+        ctx = self._ctx
+        cm = ctx.cm if ctx is not None else np.zeros(2)
         cam.lookat[:] = (cm[0], cm[1], 0.0)
-        cam.distance = 3.0
+        cam.distance = 2.5
         cam.elevation = -90.0
         cam.azimuth = 90.0
         self._renderer.update_scene(d, camera=cam)
+        if ctx is not None:   # the path near the snake, as a line
+            path = self._stepper.path
+            g = ctx.gamma_closest
+            pts = path.polyline(path.lookahead(g, -2.0), path.lookahead(g, 2.0), 40)
+            scene = self._renderer.scene
+            for a, b in zip(pts[:-1], pts[1:]):
+                if scene.ngeom >= scene.maxgeom:
+                    break
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.zeros(9),
+                                    np.array([0.9, 0.9, 0.2, 1.0], np.float32))
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, 3.0, np.array([a[0], a[1], 0.0]),
+                                     np.array([b[0], b[1], 0.0]))
+                scene.ngeom += 1
         return self._renderer.render()
 
     def close(self) -> None:
