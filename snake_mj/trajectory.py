@@ -10,6 +10,7 @@ class docstring, generated from it).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,6 +19,16 @@ from snake_mj import signals
 from snake_mj.state import link_positions
 
 __all__ = ["SampleTable", "Trajectory"]
+
+
+@functools.lru_cache(maxsize=64)
+def _width(n_links: int) -> int:
+    return signals.SIGNALS.size(n_links)
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(n_links: int) -> dict:
+    return signals.SIGNALS.offsets(n_links)
 
 
 class SampleTable:
@@ -92,8 +103,8 @@ class Trajectory:
 
     def __post_init__(self) -> None:
         table = np.asarray(self.table, dtype=float)
-        if table.ndim != 2 or table.shape[1] != signals.SIGNALS.size(self.n_links):
-            raise ValueError(f"table: expected shape (T, {signals.SIGNALS.size(self.n_links)}) for "
+        if table.ndim != 2 or table.shape[1] != _width(self.n_links):
+            raise ValueError(f"table: expected shape (T, {_width(self.n_links)}) for "
                              f"N = {self.n_links}, got {table.shape}")
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
@@ -107,12 +118,64 @@ class Trajectory:
 
     def signal(self, name: str) -> np.ndarray:
         """The column(s) of signal ``name`` (T,) or (T, width)."""
-        lo, hi = signals.SIGNALS.offsets(self.n_links)[name]
+        lo, hi = _offsets(self.n_links)[name]
         return self.table[:, lo] if signals.SIGNALS[name].width == "1" else self.table[:, lo:hi]
 
     def link_positions(self, half_length: float) -> np.ndarray:
         """Link CM positions (T, N, 2) (eqs. 3, 6)."""
         return link_positions(self.cm, self.link_angles, half_length)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The samples as flat named columns (T,) each: a signal of one column by its name (``t``,
+        ``heading``, ...), a planar vector as ``<name>_x``, ``<name>_y`` (``cm_x``), one per joint or link as
+        ``<name>_<i>`` with i from 1 (``joint_angles_1`` is q_1)."""
+        out = {}
+        for s in signals.SIGNALS:
+            values = self.signal(s.name)
+            if values.ndim == 1:
+                out[s.name] = values
+            else:
+                names = ("x", "y") if s.width == "2" else range(1, values.shape[1] + 1)
+                for i, label in enumerate(names):
+                    out[f"{s.name}_{label}"] = values[:, i]
+        return out
+
+    def to_arrow(self):
+        """The samples as a ``pyarrow.Table``: one float64 column per signal, named as the attribute, a
+        fixed-size list per sample for the signals of several columns (``cm``: 2, ``joint_angles``: N-1);
+        each field's metadata holds its ``unit`` and ``doc``, the schema's the run's ``status``,
+        ``message``, ``n_links`` and ``controller_backend``."""
+        import pyarrow as pa
+
+        arrays, fields = [], []
+        for s in signals.SIGNALS:
+            values = np.ascontiguousarray(self.signal(s.name), dtype=np.float64)
+            meta = {"unit": s.unit, "doc": s.doc + (f" ({s.eq})" if s.eq else "")}
+            if values.ndim == 1:
+                array = pa.array(values, type=pa.float64())
+            else:
+                array = pa.FixedSizeListArray.from_arrays(pa.array(values.ravel(), type=pa.float64()),
+                                                          values.shape[1])
+            arrays.append(array)
+            fields.append(pa.field(s.name, array.type, metadata=meta))
+        schema = pa.schema(fields, metadata={"status": self.status, "message": self.message,
+                                             "n_links": str(self.n_links),
+                                             "controller_backend": self.controller_backend})
+        return pa.Table.from_arrays(arrays, schema=schema)
+
+    def to_pandas(self):
+        """The samples as a ``pandas.DataFrame`` of the flat ``columns()`` (``cm_x``, ``joint_angles_1``,
+        ...), indexed by nothing but the row; ``attrs`` holds the run's status, message, N and backend.
+        pandas is not a dependency of snake-mj: ImportError naming it when it is not installed."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Trajectory.to_pandas() needs pandas, which snake-mj does not install: "
+                              "pip install pandas (or use to_arrow())") from None
+        frame = pd.DataFrame(self.columns())
+        frame.attrs.update(status=self.status, message=self.message, n_links=self.n_links,
+                           controller_backend=self.controller_backend)
+        return frame
 
 
 def _accessor(name: str):
