@@ -232,6 +232,7 @@ def test_rgb_array_renders_with_egl_or_says_what_is_missing():
             assert out.stdout.split() == ["error", "True"], out.stdout + out.stderr
 
 
+@pytest.mark.slow   # 800 actions: ~3 s with the C stack, ~90 s without it
 def test_the_pd_law_fed_through_the_action_follows_the_path_and_outscores_no_steering():
     """The action's sign and scale are the heading law's: phi0 = -sat(0.6 theta~) (the default pd law,
     as a policy of the observation) brings the snake onto the path; phi0 = 0 does not."""

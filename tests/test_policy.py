@@ -102,7 +102,9 @@ def test_the_part_in_a_run_equals_the_env_driven_by_the_same_policy(tmp_path):
     assert sim.t == first["t"] > 0   # the same gait phase
     sim.advance(1.0)
     traj = sim.finish()
-    assert traj.status == "completed" and traj.controller_backend == "mixed"
+    from snake_mj import native
+
+    assert traj.status == "completed" and traj.controller_backend == ("mixed" if native.available() else "python")
     # the env's sim keeps one row per action; this one every control instant from its start
     rows = np.arange(0, 1001, 50)
     np.testing.assert_allclose(traj.cm[rows], np.array(cms), rtol=0, atol=1e-9)

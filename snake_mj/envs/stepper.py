@@ -99,19 +99,36 @@ class Stepper:
 
 
 class StepperGroup:
-    """B snakes in one ``SimulationBatch`` (``nthread`` C threads); ``steppers[i]`` drives snake i."""
+    """B snakes in one ``SimulationBatch`` (``nthread`` C threads); ``steppers[i]`` drives snake i.
 
-    def __init__(self, scenarios, *, nthread: int = 0):
-        from snake_mj.batch import SimulationBatch
+    Without the native library (``snake_mj.native``; the batch runs the controllers in C) the snakes are
+    B ``Stepper`` (each a ``Simulation`` on the Python backend) advanced one after another: the same
+    results as single envs, without the threads (``backend`` says which)."""
+
+    def __init__(self, scenarios, *, nthread: int = 0, sample_every: int = 1):
+        from snake_mj import native
 
         self.bases = list(scenarios)
-        self.batch = SimulationBatch([acting(s) for s in self.bases], nthread=nthread)
-        self.steppers = [BatchStepper(self, i) for i in range(len(self.bases))]
         self._instants: list | None = None
+        if native.available():
+            from snake_mj.batch import SimulationBatch
+
+            self.backend = "batch"
+            self.batch = SimulationBatch([acting(s) for s in self.bases], nthread=nthread)
+            self.steppers = [BatchStepper(self, i) for i in range(len(self.bases))]
+        else:
+            self.backend = "simulations"
+            self.batch = None
+            self.steppers = [Stepper(s, sample_every=sample_every) for s in self.bases]
 
     def advance(self, duration: float) -> None:
         """Every running snake ``duration`` seconds further (no samples kept)."""
         self._instants = None
+        if self.batch is None:
+            for st in self.steppers:
+                if st.status == "completed":
+                    st.advance(duration)
+            return
         self.batch.advance(duration, record_every=0)
 
     def instant(self, i: int) -> Instant:
@@ -123,7 +140,8 @@ class StepperGroup:
         self._instants = None
 
     def close(self) -> None:
-        self.batch.close()
+        if self.batch is not None:
+            self.batch.close()
 
 
 class BatchStepper:

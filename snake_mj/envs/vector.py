@@ -15,7 +15,8 @@ The snakes are one ``snake_mj.batch.SimulationBatch`` (``envs.stepper.StepperGro
 period they advance together on ``nthread`` MuJoCo batch threads, each snake's 1 kHz stack in C inside its
 step, each equal bit for bit to its own ``Simulation``; Python runs once per action and snake (set the
 offset, observe, reward). An env that autoresets is advanced with the others and then reset, so its
-episode starts exactly as a single env's does.
+episode starts exactly as a single env's does. Without the native library the snakes are B
+``Simulation`` on the Python backend, advanced one after another (same results, no threads).
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ class PathFollowingVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.max_episode_steps = max_episode_steps
         self.envs = [PathFollowingEnv(**kwargs) for _ in range(self.num_envs)]
-        self.group = StepperGroup([env.scenario for env in self.envs], nthread=nthread)
+        self.group = StepperGroup([env.scenario for env in self.envs], nthread=nthread,
+                                  sample_every=self.envs[0].hold)
         for env, stepper in zip(self.envs, self.group.steppers):
             env._stepper = stepper
         first = self.envs[0]
