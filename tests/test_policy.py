@@ -143,3 +143,20 @@ def test_the_policy_runs_from_a_toml_scenario(tmp_path):
     assert sc.heading.name == "policy" and sc.heading.file == str(f)
     traj = sc.simulate()
     assert traj.status == "completed" and np.isfinite(traj.signal("phi0")).all()
+
+
+@pytest.mark.slow   # a Dask LocalCluster in a fresh process: ~10 s
+def test_the_policy_runs_in_a_sweep(tmp_path):
+    f = tmp_path / "policy.npz"
+    random_policy(f, seed=6)
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'[sweep]\nchunk_size = 2\n[base]\nduration = 0.5\nheading = {{law = "policy", file = "{f}"}}\n'
+                    '[grid]\npath = ["straight", "circle"]\n')
+    out = subprocess.run([sys.executable, "-m", "snake_mj.sweep", str(spec), "--out", str(tmp_path / "out"),
+                          "--workers", "1"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    from snake_mj.sweep import read_runs
+
+    table = read_runs(tmp_path / "out")
+    assert table.column("path").to_pylist() == ["straight", "circle"]
+    assert table.column("status").to_pylist() == ["completed", "completed"]
