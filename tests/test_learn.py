@@ -33,11 +33,13 @@ def test_the_exported_policy_equals_sb3s_deterministic_action(tmp_path):
     venv = VecNormalize(DummyVecEnv([lambda: gym.make("snake_mj/PathFollowing-v0")]), clip_obs=3.0)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu",
                 policy_kwargs={"net_arch": [32, 32], "activation_fn": torch.nn.Tanh})
-    model.learn(64)   # moves the weights and the observation statistics off their initial values
     rng = np.random.default_rng(0)
-    with torch.no_grad():   # make the output reach past the action bounds as well (the clip is tested)
-        w = model.policy.action_net.weight
-        w.copy_(torch.as_tensor(rng.normal(0, 0.3, size=tuple(w.shape)), dtype=w.dtype))
+    n = observation_size(4)
+    venv.obs_rms.mean = rng.normal(0, 1, n)   # statistics off their initial values
+    venv.obs_rms.var = rng.uniform(0.5, 2.0, n)
+    with torch.no_grad():   # weights off their initial values; the output reaches past the bounds (the clip)
+        for p in model.policy.parameters():
+            p.copy_(torch.as_tensor(rng.normal(0, 0.3, size=tuple(p.shape)), dtype=p.dtype))
     export_policy(model, venv, tmp_path / "policy.npz", n_links=4, phi0_max=np.pi / 4, period=0.05)
     policy = load_policy(tmp_path / "policy.npz")
     raw = rng.normal(0, 2, size=(200, observation_size(4)))
