@@ -47,8 +47,8 @@ DEFAULTS = {
     "gamma": 0.995,           # 20 Hz: a horizon of about 200 actions, 10 s
     "gae_lambda": 0.95,
     "net_arch": [64, 64],
-    "episode_steps": 600,     # 30 s episodes in training
-    "start_distance": [0.0, 2.0],
+    "episode_steps": 1000,    # 50 s episodes in training (the registered limit)
+    "start_distance": [0.0, 4.0],   # covers the benchmark's start, 3.6 m from p_d(0)
     "eval_duration": 200.0,   # the benchmark's
     "eval_paths": ["straight", "slope", "circle", "sine"],
 }
@@ -161,7 +161,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--n-steps", type=int, default=DEFAULTS["n_steps"], help="steps per env and rollout")
     p.add_argument("--batch-size", type=int, default=DEFAULTS["batch_size"])
     p.add_argument("--episode-steps", type=int, default=DEFAULTS["episode_steps"],
-                   help=f"actions per training episode (default {DEFAULTS['episode_steps']}, 30 s at 20 Hz)")
+                   help=f"actions per training episode (default {DEFAULTS['episode_steps']}, 50 s at 20 Hz)")
     p.add_argument("--vec", choices=("batch", "dummy"), default="batch",
                    help="batch (default): the native vector env on one SimulationBatch (2 C threads); dummy: "
                         "SB3's DummyVecEnv of single envs")
