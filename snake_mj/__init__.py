@@ -29,6 +29,10 @@ _WHERE = {"ControllerFault": "faults", "Dynamics": "plant", "Observation": "sim"
           "simulate": "sim"}
 
 
+if "gymnasium" in __import__("sys").modules:   # Gymnasium is loaded: register snake_mj/PathFollowing-v0
+    importlib.import_module("snake_mj.envs")     # (cheap: the environments load on first use)
+
+
 def __getattr__(name: str):
     module = _WHERE.get(name)
     if module is None:

@@ -252,3 +252,25 @@ def test_the_pd_law_fed_through_the_action_follows_the_path_and_outscores_no_ste
     zero = episode(lambda o: 0.0)
     assert pd[1] < 0.1 < zero[1]
     assert pd[0] > zero[0]
+
+
+def test_the_env_is_registered_by_import_snake_mj_after_gymnasium_and_snake_mj_envs_is_cheap():
+    code = textwrap.dedent("""
+        import sys
+        import snake_mj
+        assert "gymnasium" not in sys.modules          # import snake_mj does not pull Gymnasium in
+        import gymnasium as gym
+        import snake_mj.envs
+        assert "mujoco" not in sys.modules             # registering loads no simulator
+        env = gym.make("snake_mj/PathFollowing-v0")
+        print(type(env.unwrapped).__name__)
+    """)
+    after = textwrap.dedent("""
+        import gymnasium as gym
+        import snake_mj
+        print(gym.spec("snake_mj/PathFollowing-v0").max_episode_steps)
+    """)
+    for src, want in ((code, "PathFollowingEnv"), (after, str(MAX_EPISODE_STEPS))):
+        out = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split() == [want]
