@@ -274,3 +274,14 @@ def test_the_env_is_registered_by_import_snake_mj_after_gymnasium_and_snake_mj_e
         out = subprocess.run([sys.executable, "-c", src], capture_output=True, text=True, cwd=ROOT, timeout=120)
         assert out.returncode == 0, out.stderr
         assert out.stdout.split() == [want]
+
+
+def test_a_run_that_stops_terminates_the_episode_with_the_last_finite_observation(monkeypatch):
+    env = PathFollowingEnv()
+    obs, _ = env.reset(seed=0)
+    obs1, *_ = env.step(np.zeros(1, np.float32))
+    monkeypatch.setattr(env._stepper, "advance", lambda duration: "diverged")
+    obs2, r, term, trunc, info = env.step(np.zeros(1, np.float32))
+    assert term and not trunc and info["status"] == "diverged"
+    np.testing.assert_array_equal(obs2, obs1)
+    assert info["reward_termination"] == -10.0 and r == pytest.approx(-10.0)
