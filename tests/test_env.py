@@ -285,3 +285,17 @@ def test_a_run_that_stops_terminates_the_episode_with_the_last_finite_observatio
     assert term and not trunc and info["status"] == "diverged"
     np.testing.assert_array_equal(obs2, obs1)
     assert info["reward_termination"] == -10.0 and r == pytest.approx(-10.0)
+
+
+def test_reset_restores_the_parts_the_actions_changed():
+    """An episode starts from the scenario's gait and a zero offset whatever the last one set: the same
+    seed gives the same first observation after an offset+gait episode as in a fresh env."""
+    env = PathFollowingEnv(action_mode="offset+gait")
+    first, _ = env.reset(seed=9)
+    for _ in range(3):
+        env.step(np.array([1.0, 1.0, 1.0], np.float32))
+    assert env._stepper.controller.gait.omega != env.scenario.gait.omega
+    again, _ = env.reset(seed=9)
+    np.testing.assert_array_equal(again, first)
+    assert env._stepper.controller.gait == env.scenario.gait
+    assert env._stepper.controller.heading_law.phi0 == 0.0

@@ -40,6 +40,13 @@ def _gait(current, alpha: float, omega: float) -> Serpenoid:
     return Serpenoid(alpha=float(alpha), omega=float(omega), delta=current.delta)
 
 
+def _initial_parts(scenario, controller):
+    """(kind, part) of the acted-on parts (heading, gait) where the controller's differ from the scenario's."""
+    return [(kind, getattr(scenario, kind)) for kind, now in (("heading", controller.heading_law),
+                                                              ("gait", controller.gait))
+            if now != getattr(scenario, kind)]
+
+
 class Stepper:
     """A scenario's ``Simulation``, stepped by an agent; see the module docstring.
 
@@ -78,6 +85,9 @@ class Stepper:
             recorder = self.sim.recorder
             self._build(scenario)
             self.sim.recorder = recorder
+        else:   # the parts the actions changed back to the scenario's (the gait's omega sets the phase)
+            for kind, part in _initial_parts(self.scenario, self.controller):
+                self.sim.set_part(kind, part)
         self.sim.reset(state, phase=phase)
 
     def advance(self, duration: float) -> str:
@@ -171,6 +181,8 @@ class BatchStepper:
             self.path = acting(scenario).path
             self.group.batch.reset(self.i, state, phase=phase, scenario=acting(scenario))
         else:
+            for kind, part in _initial_parts(acting(self.base), self.controller):
+                self.group.batch.set_part(self.i, kind, part)
             self.group.batch.reset(self.i, state, phase=phase)
         self.group.changed()
 
