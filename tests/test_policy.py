@@ -160,3 +160,19 @@ def test_the_policy_runs_in_a_sweep(tmp_path):
     table = read_runs(tmp_path / "out")
     assert table.column("path").to_pylist() == ["straight", "circle"]
     assert table.column("status").to_pylist() == ["completed", "completed"]
+
+
+def test_a_run_with_the_policy_restores_from_a_snapshot_bit_for_bit(tmp_path):
+    """The part's memory (held offset, count to the next evaluation) travels in the snapshot."""
+    import pickle
+
+    f = tmp_path / "policy.npz"
+    random_policy(f, seed=7, period=0.03)
+    sim = Scenario(heading={"law": "policy", "file": str(f)}, duration=1.0).simulation()
+    sim.advance(0.125)   # between two evaluations of the policy
+    snap = pickle.loads(pickle.dumps(sim.snapshot()))
+    a = sim.advance(0.2)
+    sim.restore(snap)
+    b = sim.advance(0.2)
+    np.testing.assert_array_equal(a.cm, b.cm)
+    np.testing.assert_array_equal(a.signal("phi0"), b.signal("phi0"))
