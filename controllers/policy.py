@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .heading import HeadingLaw, Offset, wrap_angle
+from .heading import HeadingLaw, Offset
 from .parts import param, register
 from snake_mj.params import ParameterError
 
@@ -52,6 +52,8 @@ __all__ = ["ACTIVATIONS", "OBSERVATION_SCALES", "MLPPolicy", "PolicyHeading", "l
 #: the divisor of each group of the observation (its typical magnitude, so that inputs are O(1))
 OBSERVATION_SCALES = {"cross_track": 1.0, "heading_error": 1.0, "heading_rate": 1.0, "velocity": 0.1,
                       "joint_angles": 1.0, "joint_rates": 1.0, "gait": 1.0}
+#: the scales in the order of the groups (the observation's hot path reads this tuple)
+_SCALES = tuple(OBSERVATION_SCALES.values())
 FORMAT = 1
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
 
@@ -81,17 +83,26 @@ def policy_observation(ctx) -> np.ndarray:
     Reads ``cross_track``, ``heading_error``, ``heading_rate``, ``theta_d``, ``cm_velocity``, ``q``,
     ``q_dot`` and ``gait`` (S, S', S''). Needs a path: without one (NaN theta_d) the values are NaN.
     """
-    sc = OBSERVATION_SCALES
+    sc = _SCALES
+    nj = len(ctx.q)
+    out = np.empty(6 + 4 * nj)
     c, s = math.cos(ctx.theta_d), math.sin(ctx.theta_d)
-    vx, vy = float(ctx.cm_velocity[0]), float(ctx.cm_velocity[1])
-    along, across = c * vx + s * vy, -s * vx + c * vy
-    he = float(wrap_angle(ctx.heading_error))
-    S, S_dot = ctx.gait[0], ctx.gait[1]
-    head = [ctx.cross_track / sc["cross_track"], math.sin(he), math.cos(he),
-            ctx.heading_rate / sc["heading_rate"], along / sc["velocity"], across / sc["velocity"]]
-    return np.concatenate([np.array(head, dtype=float), np.asarray(ctx.q, float) / sc["joint_angles"],
-                           np.asarray(ctx.q_dot, float) / sc["joint_rates"], np.asarray(S, float) / sc["gait"],
-                           np.asarray(S_dot, float) / sc["gait"]])
+    v = ctx.cm_velocity
+    vx, vy = float(v[0]), float(v[1])
+    he = ctx.heading_error   # sin and cos need no wrapping
+    out[0] = ctx.cross_track / sc[0]
+    out[1], out[2] = math.sin(he), math.cos(he)
+    out[3] = ctx.heading_rate / sc[2]
+    out[4], out[5] = (c * vx + s * vy) / sc[3], (-s * vx + c * vy) / sc[3]
+    out[6:6 + nj] = ctx.q
+    out[6 + nj:6 + 2 * nj] = ctx.q_dot
+    out[6 + 2 * nj:6 + 3 * nj] = ctx.gait[0]
+    out[6 + 3 * nj:] = ctx.gait[1]
+    if sc[4] != 1.0 or sc[5] != 1.0 or sc[6] != 1.0:
+        out[6:6 + nj] /= sc[4]
+        out[6 + nj:6 + 2 * nj] /= sc[5]
+        out[6 + 2 * nj:] /= sc[6]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
