@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.rl   # the [rl] extra: skipped without torch and stable-baselines3
+
 pytest.importorskip("gymnasium")
 torch = pytest.importorskip("torch")
 sb3 = pytest.importorskip("stable_baselines3")
