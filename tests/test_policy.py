@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from snake_mj.controllers import make_part, registered
-from snake_mj.controllers.policy import (MLPPolicy, PolicyHeading, load_policy, observation_size,
-                                         policy_observation, save_policy)
+from snake_mj.controllers.policy import MLPPolicy, PolicyHeading, load_policy, observation_size, save_policy
 from snake_mj.params import ParameterError
 from snake_mj.scenario import Scenario
 

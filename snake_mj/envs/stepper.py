@@ -23,7 +23,6 @@ from snake_mj.controllers.gait import Serpenoid
 from snake_mj.controllers.heading import ConstantOffset
 from snake_mj.instant import Instant
 from snake_mj.params import ParameterError
-from snake_mj.sim import Simulation
 
 __all__ = ["BatchStepper", "Stepper", "StepperGroup", "acting"]
 
