@@ -232,11 +232,16 @@ class PathFollowingEnv(gym.Env):
         self._done = False
 
     # -- the action ------------------------------------------------------------------------------------
-    def action_values(self, action) -> dict[str, float]:
-        """What an action sets: phi0 [rad], and alpha [rad], omega [rad/s] in the offset+gait mode."""
-        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+    def _clipped(self, action) -> np.ndarray:
+        """The action as float64, clipped to [-1, 1]; ValueError for another shape."""
+        a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != self.action_space.shape:
             raise ValueError(f"expected an action of shape {self.action_space.shape}, got {np.shape(action)}")
+        return np.minimum(np.maximum(a, -1.0), 1.0)
+
+    def action_values(self, action) -> dict[str, float]:
+        """What an action sets: phi0 [rad], and alpha [rad], omega [rad/s] in the offset+gait mode."""
+        a = self._clipped(action)
         out = {"phi0": float(a[0]) * self.phi0_max}
         if self.action_mode == "offset+gait":
             (a0, a1), (w0, w1) = self.alpha_range, self.omega_range
@@ -315,8 +320,8 @@ class PathFollowingEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("the episode terminated; call reset()")
-        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
-        values = self.action_values(action)
+        a = self._clipped(action)
+        values = self.action_values(a)
         self._stepper.set_offset(values["phi0"])
         if self.action_mode == "offset+gait":
             self._stepper.set_gait(values["alpha"], values["omega"])
