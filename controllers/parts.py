@@ -1,7 +1,6 @@
 """The parts a controller is made of, and the one registry that names them.
 
-A path-following controller (``controllers.PathFollowingController``) is four exchangeable parts around
-two fixed laws of the paper:
+A path-following controller (``controllers.PathFollowingController``) is five exchangeable parts:
 
 ==========  ===========================================================  =============================
 kind        what it decides                                              stock parts
@@ -13,12 +12,13 @@ guidance    the desired heading theta_d from the CM and the path          lookah
 heading     the joint offset phi0 that steers theta_bar to theta_d        pd, paper, zero, constant,
             (eqs. 32-40 and the laws that replace them)                   cascaded
 gait        the body wave S_i(t) of the joint reference (eq. 28)          serpenoid
+joint       the torques that make the joints follow q_ref: the paper's    pfl, pd
+            joint law (29) through PFL (21), or a compliant servo
 ==========  ===========================================================  =============================
 
-The joint law (29) and the partial feedback linearization (21) are the paper's and are not exchangeable.
-
 A part is a frozen dataclass that subclasses the kind's base class (``controllers.paths.Path``,
-``controllers.guidance.Guidance``, ``controllers.heading.HeadingLaw``, ``controllers.gait.Gait``), with
+``controllers.guidance.Guidance``, ``controllers.heading.HeadingLaw``, ``controllers.gait.Gait``,
+``controllers.joint.JointLaw``), with
 
 * ``name``: the name it is selected by (``--heading-law pd``, ``[heading] law = "pd"``);
 * typed parameters declared with :func:`param`: a default, a unit and a valid range. The range is
@@ -59,7 +59,10 @@ import dataclasses
 import functools
 import importlib
 import importlib.metadata
+import importlib.util
 import math
+import os
+import sys
 import typing
 import warnings
 from collections.abc import Iterable
@@ -70,7 +73,7 @@ from typing import Any, ClassVar
 from snake_mj.params import ParameterError
 
 __all__ = ["ENTRY_POINT_GROUP", "KINDS", "Param", "Part", "load_plugins", "lookup", "make_part", "param",
-           "parameters", "register", "registered", "registry_view"]
+           "parameters", "plugin_is_file", "register", "registered", "registry_view"]
 
 #: the kinds of parts, with what each decides
 KINDS = MappingProxyType({
@@ -78,6 +81,7 @@ KINDS = MappingProxyType({
     "guidance": "the desired heading theta_d (eqs. 57-58)",
     "heading": "the joint offset phi0 that steers the heading (eqs. 32-40)",
     "gait": "the body wave S(t) of the joint reference (eq. 28)",
+    "joint": "the joint torques that track q_ref (eqs. 29 and 21, or a compliant servo)",
 })
 
 #: entry-point group of installed distributions that provide parts
@@ -295,7 +299,7 @@ def register(cls=None, *, replace: bool = False):
     def add(c):
         if not (isinstance(c, type) and issubclass(c, Part) and dataclasses.is_dataclass(c)):
             raise TypeError(f"{c!r} is not a part: expected a dataclass subclassing a part base class "
-                            "(Path, Guidance, HeadingLaw or Gait)")
+                            "(Path, Guidance, HeadingLaw, Gait or JointLaw)")
         if c.kind not in KINDS:
             raise TypeError(f"{c.__name__}.kind = {c.kind!r}; expected one of {', '.join(KINDS)}")
         if not isinstance(c.name, str) or not c.name or not c.name.replace("_", "").replace("-", "").isalnum():
@@ -331,7 +335,7 @@ def _load_entry_points() -> None:
 
 def _ensure_stock() -> None:
     # the stock parts register themselves when their modules are imported
-    from . import cascaded, gait, guidance, heading, los, paths, policy, waypoints  # noqa: F401
+    from . import cascaded, gait, guidance, heading, joint, los, paths, policy, waypoints  # noqa: F401
 
 
 def registry_view(kind: str) -> MappingProxyType:
@@ -369,13 +373,46 @@ def make_part(kind: str, name: str, **values) -> Part:
 
 
 def load_plugins(modules: Iterable[str]) -> list[str]:
-    """Import each module (which registers its parts); ParameterError naming the one that fails."""
+    """Import each plugin (which registers its parts): a module name (``mypkg.parts``) or the path of a
+    Python file (``examples/plugin_heading.py``, relative to the working directory; loaded once per
+    file, as the module ``snake_mj_plugin_<stem>``). ParameterError naming the one that fails."""
     loaded = []
     for module in modules:
         try:
-            importlib.import_module(module)
+            if plugin_is_file(module):
+                _load_file(module)
+            else:
+                importlib.import_module(module)
         except Exception as exc:  # noqa: BLE001 - reported with the module's name
-            raise ParameterError("plugin", module, f"an importable module that registers parts "
-                                 f"({type(exc).__name__}: {exc})") from None
+            what = "a Python file that registers parts" if plugin_is_file(module) else \
+                "an importable module (or a .py file) that registers parts"
+            raise ParameterError("plugin", module, f"{what} ({type(exc).__name__}: {exc})") from None
         loaded.append(module)
     return loaded
+
+
+def plugin_is_file(plugin: str) -> bool:
+    """Whether a plugin is named by a file path (``*.py`` or a path with a separator), not a module."""
+    return plugin.endswith(".py") or "/" in plugin or os.sep in plugin
+
+
+_FILES: dict[str, object] = {}
+
+
+def _load_file(plugin: str) -> None:
+    path = os.path.realpath(plugin)
+    if path in _FILES:
+        return
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no such file: {path}")
+    stem = os.path.splitext(os.path.basename(path))[0]
+    name = "snake_mj_plugin_" + "".join(c if c.isalnum() else "_" for c in stem)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module   # dataclasses look the module up while the class is made
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    _FILES[path] = module

@@ -5,10 +5,12 @@
 //   paths     slope, straight, circle, sine          controllers/paths.py
 //             waypoints                              controllers/waypoints.py
 //   guidance  lookahead, rate                        controllers/guidance.py
-//             los, ilos                              controllers/los.py
+//             los, ilos, alos, course_ilos           controllers/los.py
 //   heading   zero, constant, pd                     controllers/heading.py
+//             pd_ff                                  controllers/pdff.py
 //             cascaded                               controllers/cascaded.py
 //   gait      serpenoid                              controllers/gait.py
+//   joint     pfl, pd                                controllers/joint.py
 //
 // A new kernel is a set of functions here and one entry in the kind's table at the end of this file; the
 // Python part names it by its table name (``c_kernel = "..."``).
@@ -613,37 +615,60 @@ static int tangent_feedforward(const snake_path* path, const double* in, double*
   return 0;
 }
 
-// los: theta_d = chi_p - atan(e / Delta); params (distance, feedforward)
+// the first-order low-pass T_r r_f' + r_f = r of the fed-forward rate (controllers/los.py filtered_rate):
+// r_f[k] = a r_f[k-1] + (1 - a) r[k], a = exp(-h / T_r) (0 for T_r = 0), r_f[0] = r[0];
+// mem[0] = r_f, mem[1] = started
+static double filtered_rate(double* mem, double rate, double time_constant, double period) {
+  if (mem[1] == 0.0) {
+    mem[0] = rate;
+    mem[1] = 1.0;
+  } else {
+    const double a = time_constant > 0.0 ? exp(-period / time_constant) : 0.0;
+    mem[0] = a * mem[0] + (1.0 - a) * rate;
+  }
+  return mem[0];
+}
+
+// los: theta_d = chi_p - atan(e / Delta); params (distance, feedforward, rate_time_constant);
+// mem (r_f, started)
 static int los_check(const double* p, int np) {
-  if (np != 2) return 1;
+  if (np != 3) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   if (!(p[0] > 0)) return 1;
-  return p[1] == 0 || p[1] == 1 ? 0 : 2;
+  if (!(p[1] == 0 || p[1] == 1)) return 2;
+  return p[2] >= 0 ? 0 : 3;
+}
+static int los_memory(const double* p, int np) {
+  (void)p, (void)np;
+  return 2;
 }
 static int los_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
                     double* out) {
-  (void)np, (void)mem;
+  (void)np;
   double chi_p, rate;
   int code = tangent_feedforward(path, in, &chi_p, &rate);
   if (code) return code;
+  rate = filtered_rate(mem, rate, p[2], in[GIN_CONTROL_PERIOD_AT]);
   return guidance_out(out, chi_p - atan(in[GIN_CROSS_TRACK_AT] / p[0]), in[GIN_GAMMA_CLOSEST_AT],
                       p[1] != 0 ? rate : NAN);
 }
 
 // ilos: theta_d = chi_p - atan((e + sigma e_int) / Delta),
-// e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2); params (distance, sigma, feedforward); mem (e_int)
+// e_int += h Delta e / (Delta^2 + (e + sigma e_int)^2); params (distance, sigma, feedforward,
+// rate_time_constant); mem (e_int, r_f, started)
 static int ilos_check(const double* p, int np) {
-  if (np != 3) return 1;
+  if (np != 4) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   if (!(p[0] > 0)) return 1;
   if (!(p[1] > 0)) return 2;
-  return p[2] == 0 || p[2] == 1 ? 0 : 3;
+  if (!(p[2] == 0 || p[2] == 1)) return 3;
+  return p[3] >= 0 ? 0 : 4;
 }
 static int ilos_memory(const double* p, int np) {
   (void)p, (void)np;
-  return 1;
+  return 3;
 }
 static int ilos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
                      double* out) {
@@ -651,9 +676,43 @@ static int ilos_eval(const double* p, int np, double* mem, const snake_path* pat
   double chi_p, rate;
   int code = tangent_feedforward(path, in, &chi_p, &rate);
   if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
   const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
   const double z = e + p[1] * mem[0];
   mem[0] += in[GIN_CONTROL_PERIOD_AT] * delta * e / (delta * delta + z * z);
+  return guidance_out(out, chi_p - atan(z / delta), in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
+}
+
+// alos: theta_d = chi_p - beta_hat - atan(e / Delta), beta_hat += h gamma Delta e / sqrt(Delta^2 + e^2);
+// params (distance, gamma, feedforward, rate_time_constant); mem (beta_hat, r_f, started)
+static int alos_check(const double* p, int np) { return ilos_check(p, np); }
+static int alos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
+                     double* out) {
+  (void)np;
+  double chi_p, rate;
+  int code = tangent_feedforward(path, in, &chi_p, &rate);
+  if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
+  const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
+  const double theta_d = chi_p - mem[0] - atan(e / delta);
+  mem[0] += in[GIN_CONTROL_PERIOD_AT] * p[1] * delta * e / sqrt(delta * delta + e * e);
+  return guidance_out(out, theta_d, in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
+}
+
+// course_ilos: theta_d = chi_p - atan((e + kappa y_int) / Delta),
+// y_int += h |p'| e / sqrt(Delta^2 + (e + kappa y_int)^2); params (distance, kappa, feedforward,
+// rate_time_constant); mem (y_int, r_f, started)
+static int course_ilos_eval(const double* p, int np, double* mem, const snake_path* path, const double* in,
+                            double* out) {
+  (void)np;
+  double chi_p, rate;
+  int code = tangent_feedforward(path, in, &chi_p, &rate);
+  if (code) return code;
+  rate = filtered_rate(mem + 1, rate, p[3], in[GIN_CONTROL_PERIOD_AT]);
+  const double e = in[GIN_CROSS_TRACK_AT], delta = p[0];
+  const double z = e + p[1] * mem[0];
+  const double speed = hypot(in[GIN_CM_VELOCITY_AT], in[GIN_CM_VELOCITY_AT + 1]);
+  mem[0] += in[GIN_CONTROL_PERIOD_AT] * speed * e / sqrt(delta * delta + z * z);
   return guidance_out(out, chi_p - atan(z / delta), in[GIN_GAMMA_CLOSEST_AT], p[2] != 0 ? rate : NAN);
 }
 
@@ -698,6 +757,27 @@ static int pd_eval(const double* p, int np, double* mem, const double* in, const
                    double* out) {
   (void)np, (void)mem, (void)off, (void)nj;
   const double demand = p[0] * in[HIN_HEADING_ERROR_AT] - p[1] * in[HIN_HEADING_RATE_AT];
+  out[HOUT_PHI0_AT] = -fmin(fmax(demand, -p[2]), p[2]);
+  out[HOUT_PHI0_DOT_AT] = 0.0;
+  out[HOUT_PHI0_DDOT_AT] = 0.0;
+  out[HOUT_PHI0_DEMANDED_AT] = -demand;
+  return 0;
+}
+
+// pd_ff (controllers/pdff.py): phi0 = -sat(k_p theta~ - k_d theta_bar' + c_ff theta_d') (theta_d' NaN: 0);
+// params (k_p, k_d, phi0_max, c_ff)
+static int pd_ff_check(const double* p, int np) {
+  if (np != 4) return 1;
+  int bad = pd_check(p, 3);
+  if (bad) return bad;
+  if (!isfinite(p[3])) return 4;
+  return p[3] > 0 ? 0 : 4;
+}
+static int pd_ff_eval(const double* p, int np, double* mem, const double* in, const int* off, int nj,
+                      double* out) {
+  (void)np, (void)mem, (void)off, (void)nj;
+  const double rate = isfinite(in[HIN_THETA_D_DOT_AT]) ? in[HIN_THETA_D_DOT_AT] : 0.0;
+  const double demand = p[0] * in[HIN_HEADING_ERROR_AT] - p[1] * in[HIN_HEADING_RATE_AT] + p[3] * rate;
   out[HOUT_PHI0_AT] = -fmin(fmax(demand, -p[2]), p[2]);
   out[HOUT_PHI0_DOT_AT] = 0.0;
   out[HOUT_PHI0_DDOT_AT] = 0.0;
@@ -792,9 +872,9 @@ static int cascaded_eval(const double* p, int np, double* mem, const double* in,
 }
 
 // =============================================================================== gaits
-// serpenoid: S_i = alpha sin(omega t + (i - 1) delta); params (alpha, omega, delta)
+// serpenoid: S_i = alpha sin(omega t + (i - 1) delta + phase); params (alpha, omega, delta, phase)
 static int serpenoid_check(const double* p, int np) {
-  if (np != 3) return 1;
+  if (np != 4) return 1;
   int bad = all_finite(p, np);
   if (bad) return bad;
   return p[0] >= 0 ? 0 : 1;
@@ -804,7 +884,7 @@ static void serpenoid_eval(const double* p, int np, double t, int nj, double* s,
   (void)np;
   const double alpha = p[0], omega = p[1], delta = p[2];
   for (int i = 0; i < nj; i++) {
-    const double phase = omega * t + i * delta;
+    const double phase = omega * t + i * delta + p[3];
     const double sn = sin(phase), cs = cos(phase);
     s[i] = alpha * sn;
     s_dot[i] = alpha * omega * cs;
@@ -812,7 +892,62 @@ static void serpenoid_eval(const double* p, int np, double t, int nj, double* s,
   }
 }
 
+// =============================================================================== joint laws
+// pfl: vartheta = q_ref'' + k_d (q_ref' - q') + k_p (q_ref - q) (eq. 29), tau = Schur vartheta + offset
+// (eq. 21); no parameters of its own (the gains are the controller's)
+static int pfl_joint_check(const double* p, int np) {
+  (void)p;
+  return np == 0 ? 0 : 1;
+}
+static void pfl_joint_eval(const double* p, int np, int nj, const double* q_ref, const double* q_ref_dot,
+                           const double* q_ref_ddot, const double* q, const double* q_dot, double kp, double kd,
+                           const double* schur, const double* offset, double* vartheta, double* tau) {
+  (void)p;
+  (void)np;
+  for (int i = 0; i < nj; i++) {
+    vartheta[i] = q_ref_ddot[i] + kd * (q_ref_dot[i] - q_dot[i]) + kp * (q_ref[i] - q[i]);
+  }
+  for (int i = 0; i < nj; i++) {
+    double acc = 0;
+    for (int j = 0; j < nj; j++) acc += schur[i * nj + j] * vartheta[j];
+    tau[i] = acc + offset[i];
+  }
+}
+
+// pd: tau = sat(k_p (q_ref - q) + k_d (q_ref' - q')), |tau| <= limit (0: none); params (k_p, k_d, limit)
+static int pd_joint_check(const double* p, int np) {
+  if (np != 3) return 1;
+  int bad = all_finite(p, np);
+  if (bad) return bad;
+  if (!(p[0] > 0)) return 1;
+  if (!(p[1] >= 0)) return 2;
+  return p[2] >= 0 ? 0 : 3;
+}
+static void pd_joint_eval(const double* p, int np, int nj, const double* q_ref, const double* q_ref_dot,
+                          const double* q_ref_ddot, const double* q, const double* q_dot, double kp, double kd,
+                          const double* schur, const double* offset, double* work, double* tau) {
+  (void)np;
+  (void)q_ref_ddot;
+  (void)kp;
+  (void)kd;
+  (void)schur;
+  (void)offset;
+  (void)work;
+  const double k_p = p[0], k_d = p[1], limit = p[2];
+  for (int i = 0; i < nj; i++) {
+    double f = k_p * (q_ref[i] - q[i]) + k_d * (q_ref_dot[i] - q_dot[i]);
+    if (limit > 0) f = fmin(fmax(f, -limit), limit);  // np.clip(f, -limit, limit)
+    tau[i] = f;
+  }
+}
+
 // =============================================================================== tables
+const snake_joint_kernel SNAKE_JOINTS[] = {
+    {"pfl", pfl_joint_check, pfl_joint_eval},
+    {"pd", pd_joint_check, pd_joint_eval},
+};
+const int SNAKE_NJOINTS = sizeof(SNAKE_JOINTS) / sizeof(SNAKE_JOINTS[0]);
+
 const snake_path_kernel SNAKE_PATHS[] = {
     {"slope", slope_check, slope_project, slope_point, slope_tangent, slope_lookahead, zero_curvature,
      slope_arc_length},
@@ -830,8 +965,10 @@ const int SNAKE_NPATHS = sizeof(SNAKE_PATHS) / sizeof(SNAKE_PATHS[0]);
 const snake_guidance_kernel SNAKE_GUIDANCES[] = {
     {"lookahead", lookahead_check, no_memory, no_init, lookahead_eval},
     {"rate", rate_check, no_memory, no_init, rate_eval},
-    {"los", los_check, no_memory, no_init, los_eval},
+    {"los", los_check, los_memory, no_init, los_eval},
     {"ilos", ilos_check, ilos_memory, no_init, ilos_eval},
+    {"alos", alos_check, ilos_memory, no_init, alos_eval},
+    {"course_ilos", ilos_check, ilos_memory, no_init, course_ilos_eval},
 };
 const int SNAKE_NGUIDANCES = sizeof(SNAKE_GUIDANCES) / sizeof(SNAKE_GUIDANCES[0]);
 
@@ -839,6 +976,7 @@ const snake_heading_kernel SNAKE_HEADINGS[] = {
     {"zero", zero_check, no_memory, no_init, zero_eval},
     {"constant", constant_check, no_memory, no_init, constant_eval},
     {"pd", pd_check, no_memory, no_init, pd_eval},
+    {"pd_ff", pd_ff_check, no_memory, no_init, pd_ff_eval},
     {"cascaded", cascaded_check, cascaded_memory, no_init, cascaded_eval},
 };
 const int SNAKE_NHEADINGS = sizeof(SNAKE_HEADINGS) / sizeof(SNAKE_HEADINGS[0]);
@@ -859,6 +997,8 @@ SNAKE_EXPORT int snake_kernel_id(const char* kind, const char* name) {
     for (int i = 0; i < SNAKE_NHEADINGS; i++) if (strcmp(SNAKE_HEADINGS[i].name, name) == 0) return i;
   } else if (strcmp(kind, "gait") == 0) {
     for (int i = 0; i < SNAKE_NGAITS; i++) if (strcmp(SNAKE_GAITS[i].name, name) == 0) return i;
+  } else if (strcmp(kind, "joint") == 0) {
+    for (int i = 0; i < SNAKE_NJOINTS; i++) if (strcmp(SNAKE_JOINTS[i].name, name) == 0) return i;
   }
   return -1;
 }

@@ -27,13 +27,11 @@ if __name__ == "__main__":
 
 import argparse
 import contextlib
-import dis
+import hashlib
 import json
 import math
 import os
-import stat
 import sys
-import tempfile
 import threading
 import tomllib
 import warnings
@@ -41,21 +39,21 @@ from pathlib import Path
 
 import numpy as np
 
-from snake_mj.metrics import run_metrics
-from snake_mj.controllers.parts import load_plugins, parameters, registered
-from snake_mj import limits
-from snake_mj.metrics import run_metrics
+from snake_mj.controllers.parts import load_plugins, parameters, plugin_is_file, registered
+from snake_mj import command, limits
+from snake_mj.metrics import contact_metrics, run_metrics
 from snake_mj.params import ParameterError
 from snake_mj.progress import ProgressBar
 from snake_mj.scenario import Layer, Scenario
 from snake_mj.sim import CONTROLLER_BACKENDS, FRICTION_MODES
 
-__all__ = ["main", "summarize"]
+__all__ = ["default_save_path", "log_outcome", "main", "summarize"]
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED, EXIT_INTERRUPTED = (command.EXIT_OK, command.EXIT_FAILED, command.EXIT_USAGE,
+                                                          command.EXIT_STOPPED, command.EXIT_INTERRUPTED)
 PROG = "python -m snake_mj.run"
 #: the signals that stop a run cleanly (exit status 128 + the signal's number)
-STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+STOP_SIGNALS = command.STOP_SIGNALS
 #: seconds the recording may take to be finished (flushed, footer written) before the run gives up on
 #: it (exit 1); the environment variable SNAKE_MJ_CLOSE_TIMEOUT_S overrides it
 CLOSE_TIMEOUT_S = 60.0
@@ -74,28 +72,41 @@ _RECORDING_PER_ROW, _RECORDING_STATIC = 1.5, 512 * 2**10
 # flag -> scenario key (flags override the config file); --KIND.PARAM flags map to "KIND.PARAM"
 _FLAG_KEYS = {
     "path": "path", "heading_law": "heading", "guidance": "guidance", "gamma_law": "guidance",
-    "gait": "gait", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
+    "gait": "gait", "joint_law": "joint", "duration": "duration", "n_links": "n_links", "timestep": "timestep",
     "control_period": "control_period", "c_t": "c_t", "c_n": "c_n", "mu_t": "mu_t", "mu_n": "mu_n",
     "lookahead": "lookahead", "gamma_rate": "gamma_rate", "integrator": "integrator", "friction": "friction",
     "incline": "incline", "incline_direction": "incline_direction", "friction_mismatch": "friction_mismatch",
     "torque_limit": "torque_limit",
     "regularize": "regularize",
 }
-_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait"}
+_KIND_FLAGS = {"path": "--path", "guidance": "--guidance", "heading": "--heading-law", "gait": "--gait",
+               "joint": "--joint-law"}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # exit status 2 with a one-line message, as argparse does, no traceback
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+_Parser = command.ArgumentParser   # exit status 2 with one line (and a did-you-mean), no traceback
 
 
 def _value(text: str):
-    """A flag's value in TOML syntax (numbers, true/false, [[x, y], ...], "text"); bare words are text."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+    """A flag's value in TOML syntax (numbers, true/false, [[x, y], ...], "text"); bare words are text.
+    A point can also be written ``1,2`` or ``(1, 2)`` (read as ``[1, 2]``)."""
+    for candidate in (text, _as_list(text)):
+        if candidate is None:
+            continue
+        try:
+            return tomllib.loads(f"v = {candidate}")["v"]
+        except tomllib.TOMLDecodeError:
+            pass
+    return text
+
+
+def _as_list(text: str) -> str | None:
+    """``(a, b)`` and ``a,b`` as the TOML list ``[a, b]`` (parentheses nested too), else None."""
+    stripped = text.strip()
+    if stripped.startswith("(") and stripped.endswith(")"):
+        return stripped.replace("(", "[").replace(")", "]")
+    if "," in stripped and not stripped.startswith(("[", '"', "'")):
+        return f"[{stripped}]"
+    return None
 
 
 def _names(kind: str) -> str:
@@ -105,8 +116,9 @@ def _names(kind: str) -> str:
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m snake_mj.run", description=__doc__.split("\n\n")[0],
                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=_parts_help())
-    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
-                   help="import MODULE first: it registers its own parts (repeatable)")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE|FILE.py",
+                   help="import MODULE (or the Python file FILE.py) first: it registers its own parts "
+                        "(repeatable)")
     p.add_argument("--list-parts", action="store_true", help="list the registered parts and exit")
     parts = p.add_argument_group("the controller's parts (the registry; parameters: --KIND.PARAM, below)")
     parts.add_argument("--path", metavar="NAME", help=f"desired path: {_names('path')} (default: slope, Sec. 8)")
@@ -117,11 +129,14 @@ def _parser() -> argparse.ArgumentParser:
                        help=f"heading law: {_names('heading')} (default: pd, converges; paper: eqs. (32), (34), "
                             "(40) as written)")
     parts.add_argument("--gait", metavar="NAME", help=f"gait: {_names('gait')} (default: serpenoid)")
+    parts.add_argument("--joint-law", metavar="NAME",
+                       help=f"joint law: {_names('joint')} (default: pfl, eqs. (29) with PFL (21); pd: a compliant "
+                            "servo)")
     parts.add_argument("--regularize", action="store_true", default=None,
                        help="paper law: floor |sum beta| and clip phi0 instead of stopping (not the paper's law)")
     parts.add_argument("--lookahead", type=float, help="look-ahead distance Delta [m] (--guidance.distance)")
     parts.add_argument("--gamma-rate", type=float, help="d gamma/dt for --guidance rate (--guidance.rate)")
-    for kind in ("path", "guidance", "heading", "gait"):
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         seen = {}
         for name, cls in registered(kind).items():
             for spec in parameters(cls):
@@ -131,6 +146,7 @@ def _parser() -> argparse.ArgumentParser:
             laws = ", ".join(n for n, _ in owners)
             parts.add_argument(f"--{kind}.{param_name}", dest=f"part:{kind}.{param_name}", metavar="V",
                                type=_value, help=f"[{spec.info.unit}] {spec.info.doc} ({laws})")
+    _obstacle_flags(p)
     p.add_argument("--duration", type=float, help="simulated time [s] (default 200)")
     p.add_argument("--n-links", type=int, help="number of links N (default 4)")
     p.add_argument("--timestep", type=float, help="physics timestep [s] (default 0.001)")
@@ -159,9 +175,11 @@ def _parser() -> argparse.ArgumentParser:
                       help="|tau_i| <= NM at the plant's joints [N m] (default 0: none); the record keeps "
                            "the demanded (torques) and applied (applied_torques) torques")
     p.add_argument("--config", metavar="FILE", help="TOML scenario; flags override it")
-    p.add_argument("--save", metavar="PATH", help="recording file (default runs/<path>.rrd)")
+    p.add_argument("--save", metavar="PATH", help="recording file; replaced if it exists (default: runs/ and a name for the scenario, "
+                   "e.g. runs/slope.rrd, runs/slope-paper.rrd; never replacing another scenario's recording)")
     p.add_argument("--no-save", action="store_true", help="do not write a recording")
-    p.add_argument("--spawn", action="store_true", help="stream to a live Rerun viewer")
+    p.add_argument("--spawn", action="store_true",
+                   help="stream to a live Rerun viewer (needs a display; without one: rerun --web-viewer FILE)")
     p.add_argument("--record-rate", type=float, default=None,
                    help="samples per second of simulated time in the recording and the summary (default "
                         "100, or the control rate if lower; at most the control rate)")
@@ -170,11 +188,33 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+#: the --obstacles.KEY flags: key of the scenario's [obstacles] table -> help (values in TOML syntax)
+_OBSTACLE_FLAGS = {
+    "pegs": "pegs [[x, y, r], ...] [m] (snake_mj.obstacles)",
+    "walls": "walls [[x0, y0, x1, y1, thickness], ...] [m]",
+    "channels": "channels [[x0, y0, x1, y1, width, thickness], ...] [m]",
+    "lattices": 'lattice fields, e.g. {kind = "hex", spacing = 0.25, radius = 0.02, area = [-2, -2, 2, 2]}',
+    "random": "random fields, e.g. {density = 10, radius = 0.02, seed = 1, min_gap = 0.05, area = [...]}",
+    "contact.mu": "friction coefficient links-obstacles (0: frictionless, the default)",
+    "contact.condim": "MuJoCo condim when mu > 0: 1 or 3 (default 3)",
+    "contact.solref": "MuJoCo solref [timeconst, dampratio] (default [0.005, 1])",
+    "contact.solimp": "MuJoCo solimp [dmin, dmax, width, midpoint, power]",
+    "contact.margin": "contact margin [m] (default 0)",
+    "self_collision": "links also collide with each other (true/false)",
+}
+
+
+def _obstacle_flags(p: argparse.ArgumentParser) -> None:
+    group = p.add_argument_group("obstacles (the scenario's [obstacles] table; values in TOML syntax)")
+    for key, text in _OBSTACLE_FLAGS.items():
+        group.add_argument(f"--obstacles.{key}", dest=f"part:obstacles.{key}", metavar="V", type=_value, help=text)
+
+
 def _parts_help() -> str:
     """The registry, as the epilog of --help (and --list-parts)."""
-    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, or [path] name =, "
-             "[heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
-    for kind in ("path", "guidance", "heading", "gait"):
+    lines = ["registered parts (select with --path, --guidance, --heading-law, --gait, --joint-law, or [path] "
+             "name =, [heading] law = ... in a TOML config; set a parameter with --KIND.PARAM V):"]
+    for kind in ("path", "guidance", "heading", "gait", "joint"):
         lines.append(f"  {kind}:")
         for name, cls in registered(kind).items():
             kernel = "C kernel" if cls.__dict__.get("c_kernel") else "Python"
@@ -203,6 +243,12 @@ def _preload_plugins(argv: list[str] | None) -> None:
     load_plugins(modules)
 
 
+def _plugin_path(plugin: str) -> str:
+    """A plugin file's absolute path (the scenario then names the same file from any directory); a
+    module name as it is."""
+    return os.path.abspath(plugin) if plugin_is_file(plugin) else plugin
+
+
 def _scenario(args) -> tuple[Scenario, list[str]]:
     """Defaults, the config file, then the flags: merged, then validated once (errors name the source);
     and ``key = value (source)`` of every value given (for messages about the whole scenario)."""
@@ -221,7 +267,8 @@ def _scenario(args) -> tuple[Scenario, list[str]]:
             flags[key] = value
             origin[key] = f"--{key}"
     if args.plugin:
-        flags["plugins"] = list(args.plugin) + [m for layer in layers for m in layer.values.get("plugins", [])]
+        flags["plugins"] = [_plugin_path(m) for m in args.plugin] + \
+            [m for layer in layers for m in layer.values.get("plugins", [])]
         origin["plugins"] = "--plugin"
     layers.append(Layer(flags, lambda key: f"flag {origin.get(key, key)}"))
     given = [f"{key} = {value!r} ({layer.where(key)})" for layer in layers for key, value in layer.values.items()
@@ -230,91 +277,84 @@ def _scenario(args) -> tuple[Scenario, list[str]]:
 
 
 def _check_output(path: Path, what: str, devices: bool) -> Path:
-    """ParameterError unless ``path`` can be written: its directory exists or can be made and takes a
-    new file (tried, not guessed from permissions: root passes those), its name fits the file system,
-    and it is a regular file or absent (or, with ``devices``, a character device or FIFO such as
-    /dev/stdout, written in place). Returns the path."""
-    def refuse(why: str):
-        raise ParameterError(what, str(path), f"a writable file path ({why})")
-
-    parent = path.parent if str(path.parent) else Path(".")
-    try:
-        name_max = os.pathconf(parent if parent.exists() else "/", "PC_NAME_MAX")
-    except (OSError, ValueError):
-        name_max = 255
-    if len(os.fsencode(path.name)) > name_max:
-        refuse(f"the file name has {len(os.fsencode(path.name))} bytes, more than the {name_max} the file "
-               "system allows")
-    try:
-        mode = path.stat().st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as exc:
-        refuse(exc.strerror)
-    if mode is not None and stat.S_ISDIR(mode):
-        refuse("it is a directory")
-    if _in_place(path):
-        if not devices:
-            refuse("not a regular file: a character device, FIFO or /dev/stdout is accepted for "
-                   "--summary-json only")
-        if mode is None:
-            refuse("no such device or stream")
-        try:
-            with open(path, "ab"):
-                pass
-        except OSError as exc:
-            refuse(exc.strerror or str(exc))
-        return path
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=".snake_mj-probe-")
-        os.close(fd)
-        os.unlink(probe)
-        if mode is not None:
-            with open(path, "ab"):   # appends nothing: the file is not changed
-                pass
-    except OSError as exc:
-        refuse(exc.strerror or str(exc))
-    return path
+    """``snake_mj.command.check_output``: ParameterError unless ``path`` can be written."""
+    return command.check_output(path, what, devices)
 
 
-def _in_place(path: Path) -> bool:
-    """True for a stream or device, written in place (never a temporary sibling renamed onto it): an
-    existing file that is not a regular one, or a path through /proc (/dev/stdout, /dev/fd/N)."""
-    text = str(path)
+_in_place = command.in_place
+
+
+#: the part each kind takes by default: a default save name names only the parts that differ
+_DEFAULT_PARTS = ("guidance", "heading", "gait")
+
+
+def default_save_path(scenario: Scenario, folder: str | os.PathLike = "runs") -> Path:
+    """The recording's default file, named after the scenario: ``FOLDER/<path>.rrd`` for the paper's
+    scenario on that path; then ``-<part>`` for each of the guidance, heading law and gait that is not the
+    default one (``runs/slope-ilos-cascaded.rrd``), and ``-<8 hex digits>`` of the scenario's values when
+    any other value differs from the defaults of those parts (``runs/slope-paper-1c0e4b2a.rrd``): two
+    different scenarios do not share a default name."""
+    base = Scenario(path=scenario.path.name, **{k: getattr(scenario, k).name for k in _DEFAULT_PARTS})
+    stem = [scenario.path.name] + [getattr(scenario, k).name for k in _DEFAULT_PARTS
+                                   if getattr(scenario, k).name != getattr(Scenario(), k).name]
+    mine, theirs = _scenario_values(scenario), _scenario_values(base)
+    if mine != theirs:
+        stem.append(hashlib.sha256(json.dumps(mine, sort_keys=True, default=repr).encode()).hexdigest()[:8])
+    return Path(folder) / ("-".join(stem) + ".rrd")
+
+
+def _scenario_values(scenario: Scenario) -> dict:
+    return {k: v for k, v in scenario.to_dict().items() if k != "plugins"}
+
+
+def _recorded_parameters(path: Path) -> str | None:
+    """The ``run/parameters`` text of an existing recording, or None (not one of ours, unreadable)."""
+    from snake_mj.rrd import read_static
+
     try:
-        link = os.readlink(text)
-    except OSError:
-        link = ""
-    if text.startswith(("/proc/", "/dev/fd/")) or link.startswith("/proc/"):
+        value = read_static(path, "run/parameters", "TextDocument:text")
+    except Exception:  # noqa: BLE001 - any file we cannot read is "another recording"
+        return None
+    return value[0] if isinstance(value, list) and value else value if isinstance(value, str) else None
+
+
+def _choose_save(args, scenario: Scenario) -> tuple[Path, str | None]:
+    """The recording's file and a note for stderr (or None). ``--save PATH`` replaces PATH if it exists,
+    and says so; the default name (``default_save_path``) replaces only a recording of the same scenario:
+    a file there that holds another one (or one we cannot read) is kept, and the run goes to the first
+    free ``NAME-2.rrd``, ``NAME-3.rrd``, ..., saying so."""
+    if args.save:
+        path = Path(args.save)
+        # os.path.isfile: a name the file system refuses is reported by _check_output, not here
+        note = f"--save {path}: replacing the existing file (as asked)" if os.path.isfile(path) else None
+        return path, note
+    from snake_mj.recording.text import parameters_markdown
+
+    wanted = parameters_markdown(scenario.flat())
+    first = candidate = default_save_path(scenario)
+    for n in range(2, 10_000):
+        if not candidate.exists():
+            break
+        if candidate.is_file() and _recorded_parameters(candidate) == wanted:
+            return candidate, f"recording: replacing {candidate}, an earlier recording of the same scenario"
+        candidate = first.with_name(f"{first.stem}-{n}{first.suffix}")
+    if candidate == first:
+        return candidate, None
+    return candidate, (f"recording: {first} holds a recording of another scenario and is kept; this run goes "
+                       f"to {candidate} (--save PATH chooses the file)")
+
+
+def has_display() -> bool:
+    """Whether a desktop viewer can open here: on Linux and the BSDs an X or Wayland display is set
+    (``DISPLAY``, ``WAYLAND_DISPLAY``); macOS and Windows always have one."""
+    if sys.platform.startswith(("darwin", "win", "cygwin")):
         return True
-    try:
-        return not stat.S_ISREG(os.stat(text).st_mode)
-    except OSError:
-        return False
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _check_collisions(outputs: dict[str, Path | None], config: str | None) -> None:
     """ParameterError if two outputs, or an output and the config file, are the same file."""
-    def key(p: Path):
-        try:
-            st = p.stat()
-            return ("inode", st.st_dev, st.st_ino)
-        except OSError:
-            return ("path", os.path.realpath(p))
-
-    seen: dict = {}
-    if config:
-        seen[key(Path(config))] = "--config"
-    for what, path in outputs.items():
-        if path is None:
-            continue
-        k = key(path)
-        if k in seen and not (k[0] == "inode" and stat.S_ISCHR(path.stat().st_mode)):
-            raise ParameterError(what, str(path), f"a file other than the one of {seen[k]} (both would be "
-                                 "written to one file)" if seen[k] != "--config" else
-                                 "a file other than the --config file (it would be overwritten)")
-        seen[k] = what
+    command.check_distinct(outputs, {"--config": config} if config else None)
 
 
 def summarize(traj, duration: float, path=None) -> dict:
@@ -332,6 +372,7 @@ def summarize(traj, duration: float, path=None) -> dict:
         "real_time_factor": sim_time / traj.wall_time if traj.wall_time > 0 else None,
         "controller_backend": traj.controller_backend,
         **run_metrics(traj, path),
+        **contact_metrics(traj),
         "final_cm": traj.cm[-1].tolist() if n else None,
     }
 
@@ -341,159 +382,20 @@ class _Stop(KeyboardInterrupt):
     the recording's disk running out of space."""
 
 
-class _Signals:
-    """SIGINT, SIGTERM and SIGHUP stop the run cleanly. While ``raising()`` is active (the simulation)
-    the first one raises ``_Stop`` in the main thread; at any other time (setting up, finishing the
-    recording and the summary) it is only remembered, and the run does not start or the finishing goes
-    on. A third signal while finishing gives up on it at once (``os._exit``). A signal that was ignored
-    when the process started (``nohup`` ignores SIGHUP) stays ignored.
-
-    The stop is never raised at the first instruction of a function: that function may be a Python
-    callback of C code (the Python stage friction, a part without a C kernel, called from inside
-    ``mj_step``), where an exception escapes before the callback's own ``try`` and is lost (ctypes only
-    prints it). There the stop is raised by a one-shot trace function at the function's first line,
-    inside its ``try``, which hands it to the loop."""
+class _Signals(command.Signals):
+    """``snake_mj.command.Signals`` for a run: the stop is ``_Stop`` and is raised only while
+    ``raising()`` is active (the simulation); at any other time (setting up, finishing the recording and
+    the summary) a signal is only remembered, and the run does not start or the finishing goes on. A
+    signal that arrived while the modules loaded (``python -m``) counts as the first."""
 
     def __init__(self):
-        self.received: int | None = None
-        self.count = 0
-        self._raising = self._raised = False
-        self._old: dict = {}
-
-    def install(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return   # main() called from a thread: the caller's signals are its own business
-        for signum in globals().get("_EARLY_SIGNALS", ()):   # while the modules loaded (python -m)
-            self.count += 1
-            if self.received is None:
-                self.received = signum
-        for name in STOP_SIGNALS:
-            sig = getattr(signal, name, None)
-            if sig is None or signal.getsignal(sig) is signal.SIG_IGN:
-                continue
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except (OSError, ValueError):
-                pass
-
-    def restore(self) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
-
-    @property
-    def name(self) -> str | None:
-        return signal.Signals(self.received).name if self.received is not None else None
-
-    def _handle(self, signum, frame) -> None:
-        self.count += 1
-        if self.received is None:
-            self.received = signum
-        if self.count == 2:
-            _say(f"{PROG}: {signal.Signals(signum).name}: still finishing the recording and the summary; "
-                 "a third signal gives up on them", sys.stderr)
-        elif self.count >= 3:
-            _say(f"{PROG}: {signal.Signals(signum).name}: giving up; the recording may lack its footer "
-                 "(snake_mj.rrd.repair restores it)", sys.stderr)
-            os._exit(128 + self.received)
-        if self._raising and not self._raised:
-            self._raised = True
-            if _at_function_entry(frame):
-                self._raise_at_next_line(frame)
-                return
-            raise _Stop(self.name)
-
-    def _raise_at_next_line(self, frame) -> None:
-        stop = _Stop(self.name)
-
-        def at_line(f, event, arg):
-            if event == "line" and _opcode(f) == _NOP:   # a `try:` line: its NOP precedes the try
-                return at_line
-            f.f_trace = None
-            sys.settrace(None)
-            raise stop
-
-        sys.settrace(lambda f, event, arg: None)   # tracing on (no other frame is traced)
-        frame.f_trace_lines = True
-        frame.f_trace = at_line
-
-    @contextlib.contextmanager
-    def raising(self):
-        if self.received is not None:
-            raise _Stop(self.name)
-        self._raising = True
-        try:
-            yield
-        finally:
-            self._raising = False
-
-    @contextlib.contextmanager
-    def deferred(self):
-        """Within ``raising()``: a signal during this block is raised when it ends (a block of samples
-        handed to the recorder is then whole: the loop counts it as recorded before handing it over)."""
-        was, self._raising = self._raising, False
-        try:
-            yield
-        finally:
-            self._raising = was
-        if was and self.received is not None and not self._raised:
-            self._raised = True
-            raise _Stop(self.name)
+        super().__init__(PROG, "the recording and the summary", stop=_Stop,
+                         early=tuple(globals().get("_EARLY_SIGNALS", ())),
+                         giving_up="the recording may lack its footer (snake_mj.rrd.repair restores it)")
 
 
-_RESUME, _NOP = dis.opmap.get("RESUME"), dis.opmap.get("NOP")
-
-
-def _opcode(frame) -> int | None:
-    try:
-        return frame.f_code.co_code[frame.f_lasti]
-    except (IndexError, AttributeError):
-        return None
-
-
-def _at_function_entry(frame) -> bool:
-    """True if ``frame`` is at its function's first instruction (RESUME)."""
-    return _RESUME is not None and frame is not None and _opcode(frame) == _RESUME
-
-
-class _Outputs:
-    """stdout and stderr that never raise: a closed pipe (``... | head -1``) silences stdout for the rest
-    of the run; any other failure of stdout (``> /dev/full``) is remembered as a write failure."""
-
-    failed: str | None = None
-
-
-def _say(text: str, stream=None) -> None:
-    """Write one line to ``stream`` (default stdout); never raises."""
-    stream = sys.stdout if stream is None else stream
-    try:
-        stream.write(text + "\n")
-        stream.flush()
-    except BrokenPipeError:
-        _silence(stream)
-    except (OSError, ValueError, AttributeError) as exc:
-        if stream is sys.stdout and _Outputs.failed is None:
-            _Outputs.failed = f"stdout: {getattr(exc, 'strerror', None) or exc}"
-        _silence(stream)
-
-
-def _silence(stream) -> None:
-    """Point ``stream`` at /dev/null (its buffer is dropped), so that later writes and the interpreter's
-    final flush do not fail again."""
-    try:
-        fd = stream.fileno()
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, fd)
-        os.close(devnull)
-    except (OSError, ValueError, AttributeError):
-        pass
-
-
-def _standard_streams() -> None:
-    """A closed stdout or stderr (``>&-``) is None in Python: give it /dev/null."""
-    for name in ("stdout", "stderr"):
-        if getattr(sys, name) is None:
-            setattr(sys, name, open(os.devnull, "w"))
+_Outputs = command._Streams   # stdout's write failure, remembered (``command.say``)
+_say, _silence, _standard_streams = command.say, command.silence, command.standard_streams
 
 
 @contextlib.contextmanager
@@ -561,26 +463,9 @@ def _json_safe(value):
 
 
 def _write_summary(path: Path, summary: dict) -> None:
-    """Write the summary as JSON: to a temporary sibling, flushed to disk, then renamed onto ``path``
-    (onto its file, through a symlink; a previous summary survives a failure); in place for a stream or
-    device (``_in_place``). OSError on failure (the temporary file removed)."""
-    text = json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n"
-    if _in_place(path):
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        return
-    target = Path(os.path.realpath(path))   # through a symlink: the link stays, its file is replaced
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """Write the summary as JSON (``snake_mj.command.write_atomic``: a temporary sibling, flushed to
+    disk, renamed onto ``path``; in place for a stream or device). OSError on failure."""
+    command.write_atomic(path, json.dumps(_json_safe(summary), indent=2, allow_nan=False) + "\n")
 
 
 class _Guarded:
@@ -658,6 +543,16 @@ def _close_recorder(recorder, save: Path | None, signals: _Signals) -> str | Non
     return None
 
 
+def log_outcome(recorder, traj, summary: dict) -> None:
+    """How the run ended, in its recording, as the command line writes it: ``run/status`` (the status,
+    the cause and its numbers, why the paper's law stops, and ``summary``, e.g. ``summarize(...)``, without
+    the keys the status already shows) and the last line of ``run/log``. The benchmark's recordings are
+    written with it too."""
+    recorder.log_outcome(traj, summary={k: v for k, v in summary.items()
+                                        if k not in ("scenario", "details", "message", "status")},
+                         explanation=_explanation(traj))
+
+
 def _explanation(traj) -> str:
     """Why a run of the paper's law stops, in words ("" for other stops)."""
     if "sum_beta" not in traj.details:
@@ -712,20 +607,27 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
             scenario, given = _scenario(args)
         for w in early:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-        save = None
+        if args.spawn and not has_display():   # before anything is written
+            file = args.save or default_save_path(scenario)
+            parser.exit(EXIT_USAGE, f"{parser.prog}: error: --spawn: no display to open the Rerun viewer on "
+                                    f"(DISPLAY and WAYLAND_DISPLAY are unset); run without --spawn and watch the "
+                                    f"recording in a browser with `rerun --web-viewer {file}`\n")
+        save = save_note = None
         if not args.no_save:
-            save = _check_output(Path(args.save) if args.save else Path("runs") / f"{scenario.path.name}.rrd",
-                                 "--save", devices=False)
+            save, save_note = _choose_save(args, scenario)
+            save = _check_output(save, "--save", devices=False)
         summary_path = _check_output(Path(args.summary_json), "--summary-json", devices=True) \
             if args.summary_json else None
         _check_collisions({"--save": save, "--summary-json": summary_path}, args.config)
         record_every = _record_every(args.record_rate, scenario.control_period, scenario.duration)
         _check_resources(scenario, record_every, save, args.record_rate)
         _check_backend(args.controller_backend, scenario)
-        path, polyline = _preflight(scenario, given)
+        path, polyline = _preflight(scenario, given, args.controller_backend)
     except ParameterError as exc:
         parser.exit(EXIT_USAGE, f"{parser.prog}: error: {exc}\n")
 
+    if save_note is not None:
+        _say(save_note, sys.stderr)
     params = scenario.params()
     progress = ProgressBar(enabled=_isatty(sys.stderr) and not args.quiet)
     recorder = guard = None
@@ -755,9 +657,11 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
                                          controller_backend=args.controller_backend)
         except KeyboardInterrupt:  # before the loop started (a signal while setting up)
             traj = None
-        except Exception as exc:  # noqa: BLE001 - the loop kept what it had (sent to the recorder)
-            failures.append(f"the run failed: {type(exc).__name__}: {_one_line(str(exc))} (the recording keeps "
-                            "the run so far)")
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a part raised (or exited): the loop kept
+            traj = getattr(exc, "trajectory", None)   # what it had (sent to the recorder), and says so
+            at = f" at t = {traj.details.get('t', 0.0):.4f} s" if traj is not None else ""
+            failures.append(f"the run failed{at}: {type(exc).__name__}: {_one_line(str(exc))} (the recording "
+                            "keeps the run so far)")
         finally:
             progress.close()
     if guard is not None and guard.failed:
@@ -765,9 +669,14 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
     if recorder is not None and traj is not None:   # the outcome, in the recording itself
         told = _summary(traj, scenario, save, signals, failures)
         with contextlib.suppress(Exception):      # a failed write is reported by the close below
-            recorder.log_outcome(traj, summary={k: v for k, v in told.items()
-                                                if k not in ("scenario", "details", "message", "status")},
-                                 explanation=_explanation(traj))
+            log_outcome(recorder, traj, told)
+    if recorder is not None and failures and signals.received is None and (traj is None or not len(traj)) \
+            and not recorder.samples:
+        # it failed before its first sample: an earlier recording at --save stays as it was
+        recorder.discard()
+        failures[0] = failures[0].replace(" (the recording keeps the run so far)", "") + \
+            (f"; nothing was recorded ({save} was left as it was)" if save is not None else "")
+        recorder = save = None
     if recorder is not None:
         why = _close_recorder(recorder, save, signals)
         if why:
@@ -792,8 +701,7 @@ def _main(argv: list[str] | None, signals: _Signals) -> int:
     return EXIT_FAILED if failures else code
 
 
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
+_one_line = command.one_line
 
 
 def _isatty(stream) -> bool:
@@ -815,7 +723,8 @@ def _summary(traj, scenario: Scenario, save: Path | None, signals: _Signals, fai
                    "details": {}, "duration_requested": scenario.duration, "simulated_time": 0.0,
                    "wall_time": 0.0, "real_time_factor": None, "controller_backend": None, "final_cm": None}
     if failures:
-        summary["status"], summary["message"] = "write_failed" if traj is not None else "failed", failures[0]
+        summary["status"] = "write_failed" if traj is not None and traj.status != "failed" else "failed"
+        summary["message"] = failures[0]
     elif signals.received is not None and summary["status"] == "interrupted":
         summary["message"] = f"{signals.name}" + (f": {summary['message']}" if summary["message"] else "")
     summary["signal"] = signals.name
@@ -894,7 +803,39 @@ def _time_limit(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _preflight(scenario: Scenario, given: list[str]):
+def _simulation(scenario: Scenario, backend: str):
+    """The run's ``Simulation`` (its model compiled, the controller's C form configured and checked), not
+    run."""
+    from snake_mj.sim import Simulation
+
+    return Simulation(scenario.params(), scenario.make_controller(), timestep=scenario.timestep,
+                      control_period=scenario.control_period, integrator=scenario.integrator,
+                      friction=scenario.friction, controller_backend=backend, initial=scenario.initial_state())
+
+
+def _culprit(scenario: Scenario, backend: str) -> str | None:
+    """The key whose value, set back to its default alone, lets ``_simulation`` be built (None if no
+    single key does)."""
+    flat = scenario.flat()
+    defaults = Scenario().flat()
+    for key, value in flat.items():
+        kind, _, name = key.partition(".")
+        if name:
+            part = getattr(scenario, kind)
+            default = type(part)().values().get(name) if flat.get(kind) == part.name else None
+        else:
+            default = defaults.get(key)
+        if default is None or value == default or key in ("heading", "guidance", "gait", "path"):
+            continue
+        try:
+            _simulation(Scenario.from_dict({**flat, key: default}), backend)
+        except (ValueError, ArithmeticError):
+            continue
+        return key
+    return None
+
+
+def _preflight(scenario: Scenario, given: list[str], backend: str = "auto"):
     """The path and its polyline for the recording, after evaluating the parts at the start (within
     PREFLIGHT_TIMEOUT_S): a value that breaks them (an overflow, a division by zero, a non-finite point)
     or makes them too slow to evaluate is a ParameterError naming the values given, before anything is
@@ -912,6 +853,14 @@ def _preflight(scenario: Scenario, given: list[str]):
 
             build_model(scenario.params(), timestep=scenario.timestep, integrator=scenario.integrator,
                         friction_actuators=resolve_friction(scenario.friction) == "actuators")  # compiles
+            try:
+                _simulation(scenario, backend)   # the model with the C form of the controller, checked
+            except ValueError as exc:            # the C configuration refuses a value: which one?
+                key = _culprit(scenario, backend)
+                if key is None:
+                    raise
+                raise ParameterError(key, scenario.flat()[key], f"a value the run can take: with it "
+                                     f"{_one_line(str(exc))} (the values given: {values})") from None
             polyline = scenario.path_polyline()
         if not np.isfinite(polyline).all():
             raise ValueError("the path's points are not finite")

@@ -20,7 +20,7 @@ from snake_mj import signals as _signals
 
 __all__ = [
     "APPLICATION_ID", "CM", "CM_TRAIL", "CROSS_TRACK", "FOLLOW", "FOLLOW_ARROWS", "GRID", "HEADING",
-    "HEADING_ERROR", "JOINT_ERROR", "JOINT_Q", "JOINT_Q_REF", "PATH", "PHI0", "RUN_LOG", "RUN_PARAMETERS",
+    "HEADING_ERROR", "JOINT_ERROR", "JOINT_Q", "JOINT_Q_REF", "OBSTACLES", "CONTACTS", "CONTACT_SCALE", "PATH", "PHI0", "RUN_LOG", "RUN_PARAMETERS",
     "RUN_STATUS", "SAME_BRANCH", "SNAKE", "SUM_BETA", "TIMELINE", "TORQUE", "WORLD", "EntityColumns",
     "derived_entities", "entity_columns", "same_branch", "series_names", "signal_entities",
 ]
@@ -48,11 +48,17 @@ GRID = "world/grid"                             # static LineStrips3D: a 1 m gro
 CM_TRAIL = "world/cm"                           # Points3D, one point per geometry sample
 FOLLOW = "world/follow"                         # Transform3D: a frame that moves with the CM (no rotation)
 FOLLOW_ARROWS = "world/follow/heading"          # Arrows3D from the CM: θ̄ (green) and θ_d (blue)
+OBSTACLES = "world/obstacles"                   # static Capsules3D: pegs (vertical) and walls (in the plane)
+CONTACTS = "world/contacts"                     # Arrows3D per geometry sample: each touching link's contact
+                                                # force at its strongest contact's point, CONTACT_SCALE m/N
 
 # --- what the run says about itself ----------------------------------------------------------------
 RUN_PARAMETERS = "run/parameters"               # static TextDocument (Markdown): the run's parameters
 RUN_STATUS = "run/status"                       # static TextDocument (Markdown): status, stop cause, numbers
 RUN_LOG = "run/log"                             # TextLog on sim_time: start, warnings, the end or the stop
+
+#: length of a contact force arrow per newton [m/N]
+CONTACT_SCALE = 0.05
 
 #: signal -> the signal on whose branch it is drawn: reference + wrap(angle - reference)
 SAME_BRANCH = {"theta_d": "heading"}
@@ -96,14 +102,28 @@ class EntityColumns:
     labels: tuple[str, ...]
 
 
+#: labels as the viewer can draw them. Rerun 0.41's font drops a combining macron or tilde over θ
+#: (θ̄, θ̃ show as a bare θ; measured in the web viewer, while q̃ shows its tilde): θ̄ is written with the
+#: combining overline, which it draws, and θ̃ by its definition θ_d − θ̄ (eq. 33)
+VIEWER_LABELS = {"θ̄": "θ̅", "θ̃": "θ_d − θ̅"}
+
+
+def viewer_text(text: str) -> str:
+    """``text`` with the glyphs of ``VIEWER_LABELS`` replaced."""
+    for paper, shown in VIEWER_LABELS.items():
+        text = text.replace(paper, shown)
+    return text
+
+
 def entity_columns(n_links: int, layout=None) -> tuple[EntityColumns, ...]:
-    """The signal entities for N = ``n_links``, each with its table columns and series labels."""
+    """The signal entities for N = ``n_links``, each with its table columns and series labels (as the
+    viewer draws them, ``viewer_text``)."""
     layout = _signals.SIGNALS if layout is None else layout
     offsets = layout.offsets(n_links)
     out = []
     for entity, sigs in signal_entities(layout).items():
         cols = np.concatenate([np.arange(*offsets[s.name]) for s in sigs])
-        labels = tuple(label for s in sigs for label in s.labels(n_links))
+        labels = tuple(viewer_text(label) for s in sigs for label in s.labels(n_links))
         out.append(EntityColumns(entity, tuple(s.name for s in sigs), cols, labels))
     return tuple(out)
 

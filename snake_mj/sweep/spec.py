@@ -46,6 +46,7 @@ import json
 import math
 import re
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,9 @@ class Spec:
         code: the code version in every run id (``snake_mj.sweep.worker.code_version``).
         duplicates: runs dropped because their scenario equals an earlier run's.
         text: the spec file's text, kept in the output directory.
+        notes: the warnings building the runs' scenarios gave (e.g. a friction ratio c_n/c_t <= 1, where
+            the snake cannot move), one line each: how many runs, the first one's axis values, the text.
+            Collected instead of shown (the command line prints them as ``note:`` lines).
     """
 
     base: dict
@@ -98,6 +102,7 @@ class Spec:
     code: str = ""
     duplicates: int = 0
     text: str = dataclasses.field(default="", repr=False)
+    notes: tuple[str, ...] = ()
 
     def mapping(self, run: Run) -> dict:
         """The one mapping handed to ``Scenario.from_dict`` for ``run``."""
@@ -172,6 +177,7 @@ def parse_spec(text: str, code: str | None = None, source: str = "spec") -> Spec
             raise ParameterError(str(key), data[key], "a section: " + ", ".join(f"[{s}]" for s in SECTIONS))
     options = _options(data.get("sweep", {}))
     base = data.get("base", {})
+    _check_size(data)
     sections: list[tuple[str, list[str], list[tuple]]] = []  # (section, axis names, rows)
     for name, builder in (("grid", _grid), ("zip", _zip), ("random", _random)):
         if name in data:
@@ -198,18 +204,26 @@ def parse_spec(text: str, code: str | None = None, source: str = "spec") -> Spec
         code = code_version()
     spec = Spec(base=base, axes=tuple(axes), runs=(), axis_types=types, code=code, text=text, **options)
     runs, seen, duplicates = [], set(), 0
+    noted: dict[str, list] = {}      # warning text -> [runs, the first run's axis values]
     for i, v in enumerate(values):
         try:
-            scenario = Scenario.from_dict(merge(base, tuple(axes), v))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                scenario = Scenario.from_dict(merge(base, tuple(axes), v))
         except ParameterError as exc:
             raise _run_error(exc, base, tuple(axes), v, where, i) from None
+        for w in caught:
+            noted.setdefault(str(w.message), [0, v])[0] += 1
         rid = run_id(scenario, spec.options(), code)
         if rid in seen:
             duplicates += 1
             continue
         seen.add(rid)
         runs.append(Run(len(runs), rid, v))
-    return dataclasses.replace(spec, runs=tuple(runs), duplicates=duplicates)
+    notes = tuple(f"{n} of {len(values)} runs (the first: "
+                  f"{', '.join(f'{a} = {x!r}' for a, x in zip(axes, first)) or 'the base'}): {text}"
+                  for text, (n, first) in noted.items())
+    return dataclasses.replace(spec, runs=tuple(runs), duplicates=duplicates, notes=notes)
 
 
 #: the tail Scenario.from_dict adds to the accepted range: where the value came from
@@ -236,6 +250,34 @@ def _run_error(exc: ParameterError, base: dict, axes: tuple, values: tuple, wher
         accepted += f" (scenario key {exc.name})"
     run = ", ".join(f"{a}={v!r}" for a, v in zip(axes, values))
     return ParameterError(key, exc.value, f"{accepted} (run {i}" + (f": {run})" if run else ")"))
+
+
+def _check_size(data: dict) -> int:
+    """The number of runs the spec's axes make (before duplicates are dropped), counted from the lengths of
+    the axes without building anything; ParameterError naming the largest factor when the plan passes
+    ``snake_mj.limits.check_plan`` (SWEEP_RUNS_MAX runs, the plan's memory)."""
+    from snake_mj import limits
+
+    factors: list[tuple[str, int]] = []
+    for name, value in _flatten(data.get("grid", {})):
+        if isinstance(value, list):
+            factors.append((f"grid.{name}", len(value)))
+    zipped = [(f"zip.{n}", len(v)) for n, v in _flatten(data.get("zip", {})) if isinstance(v, list)]
+    if zipped:
+        factors.append(zipped[0])
+    samples = data.get("random", {}).get("samples") if isinstance(data.get("random"), dict) else None
+    if isinstance(samples, int) and not isinstance(samples, bool) and samples > 0:
+        factors.append(("random.samples", samples))
+    runs = math.prod(n for _, n in factors) if factors else 1
+    if factors:
+        name = max(factors, key=lambda f: f[1])[0]
+        try:
+            limits.check_plan(runs, name)
+        except ParameterError as exc:
+            shown = " x ".join(f"{n} ({k})" for k, n in factors)
+            raise ParameterError(name, dict(factors)[name], f"{exc.accepted}; this spec makes {shown} = "
+                                 f"{runs} runs") from None
+    return runs
 
 
 def _options(table: dict) -> dict:

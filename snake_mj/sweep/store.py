@@ -6,6 +6,7 @@
     OUT/trajectories/...       the same for the downsampled trajectories, when the spec asks for them
     OUT/sessions.jsonl         one line per session (command run): when, engine, runs done
     OUT/.lock                  held (``flock``) while a driver writes OUT
+    OUT/corrupt/               files of an earlier session that could not be read, set aside (their runs redone)
 
 ``pyarrow.parquet.read_table("OUT/runs")`` reads the whole table (files starting with "." are not
 read: that is where a chunk is written before its rename). A chunk is written to ``.tmp-...``, flushed
@@ -29,6 +30,7 @@ import pyarrow.parquet as pq
 
 from snake_mj.metrics import METRIC_KEYS
 from snake_mj.params import ParameterError
+from snake_mj.sweep.worker import code_difference, code_files, code_origin
 
 __all__ = ["RESULT_COLUMNS", "SUMMARY_TYPES", "OutputDir", "read_runs", "runs_schema"]
 
@@ -37,7 +39,10 @@ __all__ = ["RESULT_COLUMNS", "SUMMARY_TYPES", "OutputDir", "read_runs", "runs_sc
 SUMMARY_TYPES = {"status": pa.string(), "message": pa.string(), "details": pa.string(),
                  "duration_requested": pa.float64(), "simulated_time": pa.float64(),
                  "wall_time": pa.float64(), "real_time_factor": pa.float64(),
-                 "controller_backend": pa.string(), "final_cm": pa.list_(pa.float64())}
+                 "controller_backend": pa.string(), "final_cm": pa.list_(pa.float64()),
+                 # snake_mj.metrics.contact_metrics (zero without obstacles)
+                 "contact_fraction": pa.float64(), "max_contacts": pa.int64(), "touched_obstacles": pa.int64(),
+                 "mean_contact_force": pa.float64(), "max_contact_force": pa.float64()}
 #: the results table's columns that are not axes
 RESULT_COLUMNS = frozenset({"run_index", "run_id", "worker", *SUMMARY_TYPES, *METRIC_KEYS})
 _AXIS_TYPES = {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64(), "str": pa.string()}
@@ -68,8 +73,9 @@ def read_runs(out) -> pa.Table:
 class OutputDir:
     """One sweep's output directory, held by this process (``flock`` on ``OUT/.lock``) while open."""
 
-    def __init__(self, path, spec):
+    def __init__(self, path, spec, warn=None):
         self.path = Path(path)
+        self.warn = warn
         self.spec = spec
         self.schema = runs_schema(spec.axes, spec.axis_types)
         self.runs = self.path / "runs"
@@ -81,7 +87,8 @@ class OutputDir:
         s = self.spec
         return {"format": 1, "plan_digest": s.digest(), "code": s.code, "runs": len(s.runs),
                 "duplicates_dropped": s.duplicates, "axes": list(s.axes), "axis_types": list(s.axis_types),
-                "options": s.options(), "trajectory_every": s.trajectory_every}
+                "options": s.options(), "trajectory_every": s.trajectory_every,
+                "code_origin": code_origin(), "code_files": code_files()}
 
     def open(self) -> OutputDir:
         """Create or reopen the directory for this spec; ParameterError("--out", ...) if it holds another
@@ -101,9 +108,8 @@ class OutputDir:
         if meta.exists():
             theirs = json.loads(meta.read_text())
             if theirs.get("plan_digest") != mine["plan_digest"]:
-                why = ("the code changed since (code version {} there, {} here)".format(theirs.get("code"),
-                                                                                       mine["code"])
-                       if theirs.get("code") != mine["code"] else "the spec's runs or outputs differ")
+                why = (_code_changed(theirs, mine) if theirs.get("code") != mine["code"]
+                       else "the spec's runs or outputs differ")
                 self.close()
                 raise ParameterError("--out", str(self.path), f"the directory of this sweep; it holds "
                                      f"another one: {why}. Use a new --out")
@@ -167,7 +173,9 @@ class OutputDir:
         seen: set[str] = set()
         plan = {r.run_id for r in self.spec.runs}
         for p in sorted(self.runs.glob("part-*.parquet")):
-            ids = pq.read_table(p, columns=["run_id"]).column("run_id").to_pylist()
+            ids = self.read_column(p, "run_id")
+            if ids is None:
+                continue      # corrupt: set aside, its runs are run again
             twice = seen.intersection(ids) or (len(set(ids)) != len(ids))
             foreign = set(ids) - plan
             if twice or foreign:
@@ -176,6 +184,34 @@ class OutputDir:
                                    "changed by hand")
             seen.update(ids)
         return seen
+
+    def read_column(self, path: Path, name: str) -> list | None:
+        """The column ``name`` of the results file ``path``; None if the file cannot be read as this
+        sweep's table (truncated, corrupt, without the column): it is then moved to ``OUT/corrupt/`` with its
+        trajectories (``snake_mj.command.set_aside``), named in one line, and its runs are run again."""
+        try:
+            return pq.read_table(path, columns=[name]).column(name).to_pylist()
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            self._set_aside(path, f"{type(exc).__name__}: {exc}")
+            return None
+
+    def _set_aside(self, path: Path, why: str) -> None:
+        from snake_mj import command
+
+        folder = self.path / "corrupt"
+        moved = command.set_aside(path, folder, why, prog="", quiet=True)
+        traj = self.trajectories / path.name
+        if traj.exists():
+            command.set_aside(traj, folder / "trajectories", "its results file is corrupt", quiet=True)
+        text = f"{path} is corrupt ({' '.join(why.split())[:200]}); moved to {moved}, its runs are run again"
+        if self.warn is not None:
+            self.warn(text)
+        else:
+            import warnings
+
+            warnings.warn(text, UserWarning, stacklevel=3)
 
     def write(self, chunk_id: str, rows: list[dict], trajectories: list[dict]) -> None:
         """Write one finished chunk (trajectories first, see the module docstring)."""
@@ -195,6 +231,15 @@ class OutputDir:
     def log_session(self, record: dict) -> None:
         with open(self.path / "sessions.jsonl", "a") as fh:
             fh.write(json.dumps(record, default=str) + "\n")
+
+
+def _code_changed(theirs: dict, mine: dict) -> str:
+    """Why the code versions of a sweep's directory and of this process differ, naming the files."""
+    where = f"{theirs['code_origin']} there, {mine['code_origin']} here" if "code_origin" in theirs else \
+        f"{mine['code_origin']} here"
+    differ = code_difference(theirs["code_files"], mine["code_files"]) if "code_files" in theirs else \
+        "the directory does not list its files"
+    return f"the code changed since (code version {theirs.get('code')} there, {mine['code']} here; {where}; {differ})"
 
 
 def _trajectory_table(parts: list[dict]) -> pa.Table:
