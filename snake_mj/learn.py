@@ -38,7 +38,7 @@ __all__ = ["DEFAULTS", "export_policy", "main", "train"]
 
 #: the defaults of the command (PPO's hyperparameters are SB3's where not listed)
 DEFAULTS = {
-    "timesteps": 200_000,     # sized for < 15 min at >= 250 env steps/s; not yet timed on a quiet machine
+    "timesteps": 500_000,     # ~12 min: 40,960 steps took 58 s on the quiet 2-core machine (docs/learning.md)
     "num_envs": 8,
     "n_steps": 256,           # per env and rollout: 2048 steps per update
     "batch_size": 256,
