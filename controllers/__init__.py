@@ -15,6 +15,7 @@
   averaged model whose constants ``averaged`` computes from the robot and the gait.
 * ``gait``: the serpenoid reference (eq. 28) and the joint PD law (eq. 29).
 * ``joint``: joint laws (the kind "joint"): the paper's (29) with PFL (21), and a compliant servo.
+* ``policy``: a trained policy (numpy MLP) as the heading law ``policy``, and its observation.
 * ``pfl``: partial feedback linearization (eqs. 17-23) from the plant's mass matrix and bias forces.
 * ``path_following``: all of the above composed into one controller.
 
@@ -37,6 +38,7 @@ from .pdff import FeedforwardPD
 from .path_following import ControlInfo, GaitController, PathFollowingController, Setup
 from .paths import Circle, Path, Sine, Slope, Straight, make_path
 from .pfl import PFLTerms, pfl_terms
+from .policy import PolicyHeading, policy_observation
 from .waypoints import Waypoints
 
 __all__ = ["AdaptiveLOS", "AveragedModel", "CascadedHeading", "CourseILOS", "FeedforwardPD", "IntegralLOS",
@@ -45,7 +47,7 @@ __all__ = ["AdaptiveLOS", "AveragedModel", "CascadedHeading", "CourseILOS", "Fee
            "DirectionalCompliance", "Gait", "GaitController",
            "Guidance", "GuidanceContext", "GuidanceOut", "HeadingContext", "HeadingLaw",
            "HeadingLawSingular", "JointContext", "JointGains", "JointLaw", "Lookahead", "Offset", "PFLJointLaw", "PFLTerms", "Param", "Part",
-           "PaperHeadingLaw", "Path", "PathFollowingController", "PointLOS", "ReferenceFilter",
+           "PaperHeadingLaw", "Path", "PathFollowingController", "PolicyHeading", "PointLOS", "ReferenceFilter",
            "SaturatedHeadingPD", "Serpenoid", "Setup", "Sine", "Slope", "Straight", "Waypoints", "ZeroOffset",
            "joint_law", "load_plugins", "lookup", "make_heading_law", "make_part", "make_path", "param",
-           "parameters", "pfl_terms", "register", "registered", "wrap_angle"]
+           "parameters", "pfl_terms", "policy_observation", "register", "registered", "wrap_angle"]

@@ -49,9 +49,14 @@ def test_ci_installs_exactly_what_the_readme_says_then_runs_its_test_command():
     lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
              if line.strip() and not line.lstrip().startswith("#")]
     installs = [line for line in lines if "pip install" in line and "--upgrade pip" not in line]
-    assert installs == [f"python -m {install.replace('pip install', 'pip install --quiet')}"]
+    assert installs[0] == f"python -m {install.replace('pip install', 'pip install --quiet')}"
     runs = [line for line in lines if line.startswith("python -m pytest")]
     assert runs[0].split(" 2>&1")[0] == test     # the README's test command comes first, as it is
+    # what CI installs after it (the training's extra, for the tests marked rl) the README says too
+    readme = (ROOT / "README.md").read_text()
+    for line in installs[1:]:
+        extra = line.replace("python -m pip install --quiet ", "pip install ")
+        assert f"{extra} && python -m pytest -m rl" in readme, line
 
 
 def test_one_top_level_import_and_a_console_script():
