@@ -34,6 +34,7 @@ import os
 import time
 from pathlib import Path
 
+from snake_mj import command
 from snake_mj.controllers.averaged import averaged_model
 from snake_mj.benchmark import cells, figures, report, runner, suite, targets
 from snake_mj.scenario import Scenario
@@ -112,7 +113,7 @@ def run_benchmark(out, quick: bool = False, workers: int | None = None, rrd: boo
         "diagnostics": diagnostics,
         "cells": table,
     }
-    (out / "benchmark.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
+    command.write_atomic(out / "benchmark.json", json.dumps(data, indent=1, default=float) + "\n")
     by_id = {r["record"]["id"]: r for r in results}
     for path in dict.fromkeys(r.path for r in runs):
         scenario = next(r.scenario for r in runs if r.path == path)
@@ -155,5 +156,5 @@ def write_doc(data: dict, doc, out) -> Path:
     doc, out = Path(doc), Path(out)
     rel = os.path.relpath(out, doc.parent)
     doc.parent.mkdir(parents=True, exist_ok=True)
-    doc.write_text(report.render(data, rel))
+    command.write_atomic(doc, report.render(data, rel))
     return doc

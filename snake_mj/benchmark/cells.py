@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snake_mj import command
 from snake_mj.metrics import METRIC_KEYS
 
 __all__ = ["SATURATION_LIMIT", "STAT_KEYS", "cells", "find_cell", "write_table"]
@@ -94,5 +95,7 @@ def write_table(records: list[dict], path) -> Path:
             columns[k] = pa.array(values, pa.bool_())
         else:
             columns[k] = pa.array([None if v is None else float(v) for v in values], pa.float64())
-    pq.write_table(pa.table(columns), path)
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.table(columns), sink)
+    command.write_atomic(path, sink.getvalue().to_pybytes())   # never a half-written table at ``path``
     return path

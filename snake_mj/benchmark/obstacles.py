@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snake_mj import command
 from snake_mj.obstacles import Lattice, Obstacles, capsules_overlap
 from snake_mj.scenario import Scenario
 from snake_mj.state import SnakeState
@@ -213,7 +214,7 @@ def run_obstacles(out, quick: bool = False, workers: int | None = None, engine=N
             "workers": workers, "body_length": BODY_LENGTH, "duration": duration,
             "cells": _cells(records), "records": records}
     data["figures"] = _figures(records, out)
-    (out / "benchmark.json").write_text(json.dumps(data, indent=1))
+    command.write_atomic(out / "benchmark.json", json.dumps(data, indent=1))
     if progress is not None:
         progress(len(records), len(records), None)
     return data
@@ -247,5 +248,5 @@ def write_doc(data: dict, doc) -> Path:
         text = head + block + rest.split(END, 1)[1]
     else:
         text = text + ("\n" if text else "") + block + "\n"
-    doc.write_text(text)
+    command.write_atomic(doc, text)
     return doc

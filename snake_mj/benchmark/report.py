@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from snake_mj import command
+
 __all__ = ["COLUMNS", "render"]
 
 #: the table columns: (metric key, statistic, header, unit scale, unit); "q" statistics print the median
@@ -448,8 +450,8 @@ def rerender(out, doc) -> dict:
     records = pq.read_table(out / "records.parquet").to_pylist()
     data["cells"] = cells_mod.cells(records, data["success_time"], data.get("reach") or {})
     data["targets"] = targets.evaluate_targets(data["cells"], data["quick"])
-    (out / "benchmark.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
+    command.write_atomic(out / "benchmark.json", json.dumps(data, indent=1, default=float) + "\n")
     doc.parent.mkdir(parents=True, exist_ok=True)
-    doc.write_text(render(data, os.path.relpath(out, doc.parent)))
+    command.write_atomic(doc, render(data, os.path.relpath(out, doc.parent)))
     return data
 
