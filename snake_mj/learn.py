@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from snake_mj import command
+
 __all__ = ["DEFAULTS", "export_policy", "main", "train"]
 
 #: the defaults of the command (PPO's hyperparameters are SB3's where not listed)
@@ -59,7 +61,8 @@ def _require():
         import stable_baselines3  # noqa: F401
         import torch  # noqa: F401
     except ImportError as exc:
-        raise SystemExit(f"python -m snake_mj.learn needs the [rl] extra (pip install 'snake-mj[rl]'): {exc}")
+        raise command.Failure(f"python -m snake_mj.learn needs the [rl] extra (pip install 'snake-mj[rl]'): "
+                              f"{exc}") from None
 
 
 def export_policy(model, vecnormalize, path, *, n_links: int, phi0_max: float, period: float,
@@ -150,8 +153,11 @@ def sb3_vec_env(venv):
     return GymnasiumVectorEnv(venv)
 
 
+PROG = "python -m snake_mj.learn"
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m snake_mj.learn", description=__doc__.split("\n\n")[0])
+    p = command.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, metavar="DIR", help="directory for policy.npz, the curve, settings")
     p.add_argument("--seed", type=int, default=0, help="seed of the envs, SB3 and torch (default 0)")
     p.add_argument("--timesteps", type=int, default=DEFAULTS["timesteps"],
@@ -289,13 +295,13 @@ def train(args) -> dict:
     note = _curve_png(rows, out / "curve.png")
     if note:
         settings["note"] = note
-    (out / "settings.json").write_text(json.dumps(settings, indent=2) + "\n")
+    command.write_atomic(out / "settings.json", json.dumps(settings, indent=2) + "\n")
     model.save(out / "sb3_model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
     if args.eval_duration > 0:
         paths = [p for p in args.eval_paths.split(",") if p]
         base = _plant_keys(scenario)
-        (out / "evaluation.json").write_text(json.dumps(
+        command.write_atomic(out / "evaluation.json", json.dumps(
             {"start": "the benchmark's: p(0) = p_d(0) - (3, 2) m, straight, at rest, heading 0",
              "duration": args.eval_duration,
              "runs": evaluate(out / "policy.npz", paths, args.eval_duration, base)}, indent=2) + "\n")
@@ -310,18 +316,28 @@ def _plant_keys(scenario) -> dict:
     return {k: v for k, v in scenario.to_dict().items() if k not in PART_FIELDS and k != "duration"}
 
 
-def main(argv: list[str] | None = None) -> int:
+def _body(argv, signals) -> int:
+    from snake_mj.params import check_int
+
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     args.argv = argv
     for name in ("timesteps", "num_envs", "n_steps", "batch_size", "episode_steps"):
-        if getattr(args, name) < 1:
-            raise SystemExit(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+        check_int(f"--{name.replace('_', '-')}", getattr(args, name), 1)
+    command.check_output_dir(args.out, "--out")     # before any training: exit 2, nothing written
+    _require()
     settings = train(args)
     if not args.quiet:
-        print(f"trained {args.timesteps} steps in {settings['wall_time_s']:.0f} s; wrote {args.out}/policy.npz, "
-              "curve.csv, curve.png, settings.json" + (", evaluation.json" if args.eval_duration > 0 else ""))
-    return 0
+        command.say(f"trained {args.timesteps} steps in {settings['wall_time_s']:.0f} s; wrote {args.out}/policy.npz, "
+                    "curve.csv, curve.png, settings.json" + (", evaluation.json" if args.eval_duration > 0 else ""))
+    return command.EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command under the commands' contract (``snake_mj.command``, docs/reliability.md): exit 2 for bad
+    input before anything is written, 130/143 on SIGINT/SIGTERM (an interrupted training writes no policy:
+    the same command trains again), no child process left."""
+    return command.Command(PROG, "the training's outputs").main(_body, argv)
 
 
 if __name__ == "__main__":
