@@ -1,15 +1,22 @@
 """Every benchmark metric and target against an oracle written separately here (issue 21, point 4).
 
-``snake_mj.metrics.run_metrics`` and ``snake_mj.benchmark.targets.evaluate_targets`` are recomputed with
-plain loops over the samples (no numpy masks, no code of those modules), on Hypothesis-drawn
-trajectories and record lists that include what a wrong input would change:
+``snake_mj.metrics.run_metrics`` is recomputed with plain loops over the samples (no numpy masks, no code
+of that module), on Hypothesis-drawn trajectories that include what a wrong input would change:
 
 * torques *applied* (clamped to a limit) that differ from the *demanded* ones, on one joint only or on
   several: the energy and max |tau| are of the applied torques, the saturated fraction counts the samples
   at which *any* joint was clamped, max |tau| demanded is of the demanded ones;
 * NaN samples (left out of every statistic), a last sample outside the 5 cm band, uneven sample times;
-* records where one target's condition holds and the other's does not (``and``, not ``or``), targets with
-  a run missing (None), failed runs.
+* the steady-state metrics (last quarter against the transient, phi0's demanded offset against its
+  limit, the CM velocity in the heading's frame, the cost of transport with a weight).
+
+``snake_mj.benchmark.targets.evaluate_targets`` works on cells (``cells.cells``: the seeded runs of one
+law, path and case summed up). Its oracle reads the drawn *run records* directly (medians, "qualifies":
+phi0 saturated < 1 % in every run, "succeeds": completed within 100 s) and is compared with the targets of
+the cells that cells.py builds from the same records, verdicts and words; hand-made cells (the structure
+of cells.py's) pin the edges: ``and`` not ``or``, the phi0 share of every run (not its median, not the
+torque's), the best *qualifying* law, strict and non-strict thresholds, missing cells (None), the quick
+version (None).
 
 The benchmark's incline case is checked by its physics: its plane tilts downhill to the *right* of the
 path's start direction, so a snake lying still on the path slides to negative cross-track error.
@@ -18,6 +25,7 @@ path's start direction, so a snake lying still on the path slides to negative cr
 from __future__ import annotations
 
 import math
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,7 +36,8 @@ from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from snake_mj.benchmark import suite  # noqa: E402
-from snake_mj.benchmark.targets import evaluate_targets  # noqa: E402
+from snake_mj.benchmark.cells import STAT_KEYS, cells  # noqa: E402
+from snake_mj.benchmark.targets import TARGETS, evaluate_targets  # noqa: E402
 from snake_mj.controllers.paths import Slope  # noqa: E402
 from snake_mj.metrics import METRIC_KEYS, run_metrics  # noqa: E402
 
@@ -43,12 +52,32 @@ def _finite(x):
     return isinstance(x, float) and math.isfinite(x)
 
 
-def oracle_metrics(t, e, he, demanded, applied, rates, gamma, cm, unit):
-    """The metrics of snake_mj/metrics.py's docstring, by loops. ``applied`` None: no torque limit. Without
-    two finite recorded gamma*, the closest points of the first and last CM on the paper's Slope
-    (kappa = (-1, 2)): gamma* = (p . d) / |d|^2, d = (1/kappa_1, 1/kappa_2) = (-1, 0.5)."""
+def _mean(xs):
+    return sum(xs) / len(xs) if xs else None
+
+
+def _trapezoid(t, tau, rates, keep):
+    """sum_i |tau_i q_i'| integrated by trapezoids between consecutive samples k in ``keep`` where the
+    power is finite (None with fewer than two)."""
+    power = []
+    for k in keep:
+        p = sum(abs(tau[k][i] * rates[k][i]) for i in range(len(rates[k])))
+        if _finite(p):
+            power.append((t[k], p))
+    if len(power) < 2:
+        return None
+    return sum(0.5 * (power[k][1] + power[k - 1][1]) * (power[k][0] - power[k - 1][0]) for k in range(1, len(power)))
+
+
+def oracle_metrics(d, unit, phi0_max=None, weight=None):
+    """The metrics of snake_mj/metrics.py's docstring, by loops over the samples of ``d`` (the arrays of
+    ``trajectories``; ``applied`` None: no torque limit). Without two finite recorded gamma*, the closest
+    points of the CM on the paper's Slope (kappa = (-1, 2)): gamma* = (p . d) / |d|^2,
+    d = (1/kappa_1, 1/kappa_2) = (-1, 0.5), whose tangent angle chi_p is atan2(0.5, -1) everywhere."""
+    t, e, he, demanded, rates, gamma, cm = (d[k] for k in ("t", "e", "he", "demanded", "rates", "gamma", "cm"))
+    heading, vel, phi0, phi0_d = (d[k] for k in ("heading", "cm_velocity", "phi0", "phi0_demanded"))
     n = len(t)
-    tau = demanded if applied is None else applied
+    tau = demanded if d["applied"] is None else d["applied"]
     fe = [(t[k], e[k]) for k in range(n) if _finite(e[k])]
     # time_to_5cm: the start of the final run of samples inside the band, if the last one is inside
     t5 = None
@@ -58,42 +87,74 @@ def oracle_metrics(t, e, he, demanded, applied, rates, gamma, cm, unit):
             k -= 1
         t5 = fe[k][0]
     start = t[0] + 0.75 * (t[-1] - t[0])
-    q_e = [abs(e[k]) for k in range(n) if t[k] >= start and _finite(e[k])]
-    q_he = [abs(he[k]) for k in range(n) if t[k] >= start and _finite(he[k])]
+    quarter = [k for k in range(n) if t[k] >= start]
+    before = [k for k in range(n) if t[k] < start]
+    q_e = [abs(e[k]) for k in quarter if _finite(e[k])]
+    q_he = [abs(he[k]) for k in quarter if _finite(he[k])]
     fhe = [x for x in he if _finite(x)]
-    # mean speed: gamma* of the first and the last finite sample, the Slope's unit of gamma in metres
-    fg = [(t[k], gamma[k]) for k in range(n) if _finite(gamma[k])]
-    if len(fg) < 2:
-        fg = [(t[k], (-cm[k][0] + 0.5 * cm[k][1]) / 1.25) for k in range(n) if all(_finite(x) for x in cm[k])]
-    speed = None
-    if len(fg) >= 2 and fg[-1][0] > fg[0][0]:
-        speed = (fg[-1][1] - fg[0][1]) * unit / (fg[-1][0] - fg[0][0])
-    # energy: trapezoids of sum_i |tau_i q_i'| between consecutive samples where the power is finite
-    power = []
-    for k in range(n):
-        p = sum(abs(tau[k][i] * rates[k][i]) for i in range(len(rates[k])))
-        if _finite(p):
-            power.append((t[k], p))
-    energy = None
-    if len(power) >= 2:
-        energy = sum(0.5 * (power[k][1] + power[k - 1][1]) * (power[k][0] - power[k - 1][0])
-                     for k in range(1, len(power)))
+    # gamma*: the recorded one with two finite samples, else the Slope's projection of every finite CM
+    g = list(gamma)
+    if sum(_finite(x) for x in g) < 2:
+        g = [(-cm[k][0] + 0.5 * cm[k][1]) / 1.25 if all(_finite(x) for x in cm[k]) else math.nan for k in range(n)]
+    fg = [(t[k], g[k]) for k in range(n) if _finite(g[k])]
+    qg = [(t[k], g[k]) for k in quarter if _finite(g[k])]
+    speed = progress = steady = None
+    if len(fg) >= 2:
+        progress = (fg[-1][1] - fg[0][1]) * unit
+        if fg[-1][0] > fg[0][0]:
+            speed = progress / (fg[-1][0] - fg[0][0])
+    if len(qg) >= 2 and qg[-1][0] > qg[0][0]:
+        steady = (qg[-1][1] - qg[0][1]) * unit / (qg[-1][0] - qg[0][0])
     entries = [abs(x) for row in tau for x in row if _finite(x)]
     entries_d = [abs(x) for row in demanded for x in row if _finite(x)]
     rows = [k for k in range(n) if all(_finite(x) for x in demanded[k]) and all(_finite(x) for x in tau[k])]
     clamped = [any(demanded[k][i] != tau[k][i] for i in range(len(tau[k]))) for k in rows]
+    steady_tau = [abs(x) for k in quarter for x in tau[k] if _finite(x)]
+    transient_tau = [abs(x) for k in before for x in tau[k] if _finite(x)]
+    # sideslip: the mean CM velocity in the heading's frame over the last quarter
+    sv = [(vel[k][0] * math.cos(heading[k]) + vel[k][1] * math.sin(heading[k]),
+           -vel[k][0] * math.sin(heading[k]) + vel[k][1] * math.cos(heading[k]))
+          for k in quarter if _finite(vel[k][0]) and _finite(vel[k][1]) and _finite(heading[k])]
+    sideslip = None
+    if sv:
+        along, across = _mean([a for a, _ in sv]), _mean([c for _, c in sv])
+        sideslip = math.atan2(across, along) if along or across else None
+    fp = [(t[k], phi0[k]) for k in quarter if _finite(phi0[k])]
+    variation = None
+    if len(fp) >= 2 and fp[-1][0] > fp[0][0]:
+        variation = sum(abs(fp[k][1] - fp[k - 1][1]) for k in range(1, len(fp))) / (fp[-1][0] - fp[0][0])
+    saturated = None
+    if phi0_max is not None and quarter:
+        saturated = sum(_finite(phi0_d[k]) and abs(phi0_d[k]) > phi0_max for k in quarter) / len(quarter)
+    chi = math.atan2(0.5, -1.0)
+    path_he = _mean([abs(math.remainder(heading[k] - chi, 2 * math.pi)) for k in quarter
+                     if _finite(g[k]) and _finite(heading[k])])
+    cot = None
+    if weight is not None and len(qg) >= 2 and (qg[-1][1] - qg[0][1]) * unit > 0:
+        work = _trapezoid(t, tau, rates, quarter)
+        cot = None if work is None else work / (weight * (qg[-1][1] - qg[0][1]) * unit)
     return {
         "time_to_5cm": t5,
         "last_quarter_max_abs_cross_track": max(q_e) if q_e else None,
-        "last_quarter_mean_abs_cross_track": sum(q_e) / len(q_e) if q_e else None,
-        "last_quarter_mean_abs_heading_error": sum(q_he) / len(q_he) if q_he else None,
+        "last_quarter_mean_abs_cross_track": _mean(q_e),
+        "last_quarter_mean_abs_heading_error": _mean(q_he),
         "final_cross_track": fe[-1][1] if fe else None,
         "final_heading_error": fhe[-1] if fhe else None,
         "mean_speed": speed,
-        "energy": energy,
+        "energy": _trapezoid(t, tau, rates, range(n)),
         "max_abs_torque": max(entries) if entries else None,
         "max_abs_torque_demanded": max(entries_d) if entries_d else None,
         "torque_saturated_fraction": sum(clamped) / len(clamped) if clamped else None,
+        "steady_speed": steady,
+        "progress": progress,
+        "last_quarter_mean_abs_path_heading_error": path_he,
+        "steady_max_abs_torque": max(steady_tau) if steady_tau else None,
+        "transient_max_abs_torque": max(transient_tau) if transient_tau else None,
+        "phi0_saturated_fraction": saturated,
+        "phi0_variation_rate": variation,
+        "cost_of_transport": cot,
+        "last_quarter_mean_heading_lag": _mean([-he[k] for k in quarter if _finite(he[k])]),
+        "last_quarter_mean_sideslip": sideslip,
     }
 
 
@@ -104,35 +165,46 @@ maybe_nan = st.one_of(st.floats(-0.3, 0.3), st.just(math.nan))
 def trajectories(draw):
     n = draw(st.integers(2, 40))
     j = draw(st.integers(1, 4))
+
+    def each(strategy, size=None):
+        return draw(st.lists(strategy, min_size=size or n, max_size=size or n))
+
     t0 = draw(st.floats(0.0, 5.0))
-    dts = draw(st.lists(st.floats(1e-3, 0.5), min_size=n - 1, max_size=n - 1))
     t = [t0]
-    for dt in dts:
+    for dt in each(st.floats(1e-3, 0.5), n - 1):
         t.append(t[-1] + dt)
-    e = draw(st.lists(st.one_of(st.floats(-0.2, 0.2), st.floats(-0.06, 0.06), st.just(math.nan)),
-                      min_size=n, max_size=n))
-    he = draw(st.lists(maybe_nan, min_size=n, max_size=n))
-    demanded = [draw(st.lists(st.one_of(st.floats(-2.0, 2.0), st.just(math.nan)), min_size=j, max_size=j))
-                for _ in range(n)]
-    rates = [draw(st.lists(st.floats(-3.0, 3.0), min_size=j, max_size=j)) for _ in range(n)]
-    gamma = draw(st.lists(st.one_of(st.floats(-5.0, 5.0), st.just(math.nan)), min_size=n, max_size=n))
-    cm = [[draw(st.one_of(st.floats(-5.0, 5.0), st.just(math.nan))), draw(st.floats(-5.0, 5.0))] for _ in range(n)]
+    e = each(st.one_of(st.floats(-0.2, 0.2), st.floats(-0.06, 0.06), st.just(math.nan)))
+    demanded = [each(st.one_of(st.floats(-2.0, 2.0), st.just(math.nan)), j) for _ in range(n)]
     limit = draw(st.one_of(st.none(), st.floats(0.1, 2.5)))
     only = draw(st.one_of(st.none(), st.integers(0, j - 1)))      # a limit on one joint only, or on all
     applied = None
     if limit is not None:
         applied = [[(min(max(x, -limit), limit) if (only is None or i == only) and math.isfinite(x) else x)
                     for i, x in enumerate(row)] for row in demanded]
-    return t, e, he, demanded, applied, rates, gamma, cm
+    phi0 = each(st.one_of(st.floats(-1.0, 1.0), st.just(math.nan)))
+    return {
+        "t": t, "e": e, "he": each(maybe_nan), "demanded": demanded, "applied": applied,
+        "rates": [each(st.floats(-3.0, 3.0), j) for _ in range(n)],
+        "gamma": each(st.one_of(st.floats(-5.0, 5.0), st.just(math.nan))),
+        "cm": [[draw(st.one_of(st.floats(-5.0, 5.0), st.just(math.nan))), draw(st.floats(-5.0, 5.0))]
+               for _ in range(n)],
+        "heading": each(st.one_of(st.floats(-7.0, 7.0), st.just(math.nan))),
+        "cm_velocity": [[draw(st.one_of(st.floats(-0.3, 0.3), st.just(math.nan))), draw(st.floats(-0.3, 0.3))]
+                        for _ in range(n)],
+        "phi0": phi0,
+        # the demanded offset: the applied one, or beyond it (where the law's limit clamped it), or NaN
+        "phi0_demanded": [draw(st.one_of(st.just(x), st.floats(-2.0, 2.0), st.just(math.nan))) for x in phi0],
+    }
 
 
-def _traj(t, e, he, demanded, applied, rates, gamma, cm=None):
-    n = len(t)
-    traj = SimpleNamespace(t=np.array(t), cross_track=np.array(e), heading_error=np.array(he),
-                           torques=np.array(demanded, float), joint_rates=np.array(rates, float),
-                           gamma_closest=np.array(gamma), cm=np.zeros((n, 2)) if cm is None else np.array(cm))
-    if applied is not None:
-        traj.applied_torques = np.array(applied, float)
+def _traj(d):
+    traj = SimpleNamespace(t=np.array(d["t"]), cross_track=np.array(d["e"]), heading_error=np.array(d["he"]),
+                           torques=np.array(d["demanded"], float), joint_rates=np.array(d["rates"], float),
+                           gamma_closest=np.array(d["gamma"]), cm=np.array(d["cm"], float),
+                           heading=np.array(d["heading"]), cm_velocity=np.array(d["cm_velocity"], float),
+                           phi0=np.array(d["phi0"]), phi0_demanded=np.array(d["phi0_demanded"]))
+    if d["applied"] is not None:
+        traj.applied_torques = np.array(d["applied"], float)
     return traj
 
 
@@ -146,12 +218,20 @@ def _agree(got: dict, want: dict):
 
 
 @SETTINGS
-@given(trajectories())
-def test_every_metric_equals_its_oracle(sample):
+@given(trajectories(), st.one_of(st.none(), st.floats(0.1, 1.0)), st.one_of(st.none(), st.floats(1.0, 50.0)))
+def test_every_metric_equals_its_oracle(sample, phi0_max, weight):
     path = Slope()
     assert (path.kappa_1, path.kappa_2) == (-1.0, 2.0)          # the oracle's projection assumes them
     unit = math.hypot(1 / path.kappa_1, 1 / path.kappa_2)       # one unit of gamma in metres (1.118 m)
-    _agree(run_metrics(_traj(*sample), path), oracle_metrics(*sample, unit=unit))
+    _agree(run_metrics(_traj(sample), path, phi0_max=phi0_max, weight=weight),
+           oracle_metrics(sample, unit, phi0_max, weight))
+
+
+def _hand(t, e, demanded, applied, rates, gamma):
+    n = len(t)
+    return {"t": t, "e": e, "he": [0.0] * n, "demanded": demanded, "applied": applied, "rates": rates,
+            "gamma": gamma, "cm": [[0.0, 0.0]] * n, "heading": [0.0] * n, "cm_velocity": [[0.1, 0.0]] * n,
+            "phi0": [0.0] * n, "phi0_demanded": [0.0] * n}
 
 
 def test_the_metrics_are_of_the_applied_torques_and_any_joint():
@@ -162,13 +242,15 @@ def test_the_metrics_are_of_the_applied_torques_and_any_joint():
     applied = [[0.5, 0.2], [0.5, 1.0], [0.5, -0.1]]
     rates = [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]
     e = [0.1, 0.01, 0.02]
-    m = run_metrics(_traj(t, e, [0.0] * 3, demanded, applied, rates, [0.0, 1.0, 2.0]), Slope())
+    m = run_metrics(_traj(_hand(t, e, demanded, applied, rates, [0.0, 1.0, 2.0])), Slope())
     assert m["max_abs_torque"] == 1.0 and m["max_abs_torque_demanded"] == 3.0
     assert m["torque_saturated_fraction"] == pytest.approx(1 / 3)            # samples, not joints (1/6)
     # power 0.7, 1.5, 0.6 -> (0.7 + 1.5)/2 + (1.5 + 0.6)/2 = 2.15 (demanded: 0.7, 3.5, 0.6 -> 4.15)
     assert m["energy"] == pytest.approx(2.15)
     assert m["time_to_5cm"] == 1.0
     assert m["mean_speed"] == pytest.approx(math.hypot(1.0, 0.5))             # 2 units of gamma in 2 s
+    # the last quarter is t >= 1.5: the last sample only; the transient the first two
+    assert m["steady_max_abs_torque"] == 0.5 and m["transient_max_abs_torque"] == 1.0
 
 
 def test_the_metrics_of_a_real_run_with_a_torque_limit_equal_the_oracle():
@@ -182,82 +264,330 @@ def test_the_metrics_of_a_real_run_with_a_torque_limit_equal_the_oracle():
     assert (applied != np.asarray(traj.torques)).any()                       # the limit did clamp
     path = sc.make_path()
     unit = math.hypot(1 / path.kappa_1, 1 / path.kappa_2)
-    want = oracle_metrics(list(map(float, traj.t)), list(map(float, traj.cross_track)),
-                          list(map(float, traj.heading_error)), np.asarray(traj.torques).tolist(),
-                          applied.tolist(), np.asarray(traj.joint_rates).tolist(),
-                          list(map(float, traj.gamma_closest)), np.asarray(traj.cm).tolist(), unit)
-    _agree(run_metrics(traj, path), want)
+    arrays = {"t": traj.t, "e": traj.cross_track, "he": traj.heading_error, "demanded": traj.torques,
+              "applied": applied, "rates": traj.joint_rates, "gamma": traj.gamma_closest, "cm": traj.cm,
+              "heading": traj.heading, "cm_velocity": traj.cm_velocity, "phi0": traj.phi0,
+              "phi0_demanded": traj.phi0_demanded}
+    want = oracle_metrics({k: np.asarray(v, float).tolist() for k, v in arrays.items()}, unit,
+                          phi0_max=0.3, weight=10.0)
+    _agree(run_metrics(traj, path, phi0_max=0.3, weight=10.0), want)
     assert 0 < want["torque_saturated_fraction"] <= 1
 
 
 # -- the oracle of evaluate_targets ------------------------------------------------------------------------
 LQ = "last_quarter_mean_abs_cross_track"
+SAT = "phi0_saturated_fraction"
+TARGET_NAMES = ("circle", "sine", "incline", "cascaded")
 
 
-def oracle_targets(records, duration):
-    """{target: met} by the criteria of targets.py's docstring, as loops."""
+def _groups(records):
     out = {}
-    for path in ("circle", "sine"):
-        vals = [r[LQ] for r in records if r["path"] == path and r["case"] == "nominal"
-                and r["status"] == "completed" and r[LQ] is not None]
-        out[path] = None if not vals else min(vals) <= 0.01
-
-    def first(path, case, law):
-        for r in records:
-            if r["path"] == path and r["case"] == case and r["law"] == law:
-                return r
-        return None
-
-    ilos, los = first("straight", "incline", "ilos-pd"), first("straight", "incline", "lookahead-pd")
-    if ilos is None or los is None or ilos[LQ] is None or los[LQ] is None:
-        out["incline"] = None
-    else:
-        out["incline"] = ilos[LQ] <= 0.005 and los[LQ] >= 0.02
-    runs = [first(p, "nominal", "cascaded") for p in ("straight", "slope")]
-    if any(r is None for r in runs):
-        out["cascaded"] = None
-    else:
-        out["cascaded"] = all(r["status"] == "completed" and r["time_to_5cm"] is not None
-                              and r["time_to_5cm"] < 0.75 * duration and r[LQ] is not None and r[LQ] < 0.01
-                              for r in runs)
+    for r in records:
+        out.setdefault((r["law"], r["path"], r["case"]), []).append(r)
     return out
 
 
+def _median_of(runs):
+    """The median of the runs' finite last-quarter mean |e| (the middle one, or the mean of the two)."""
+    v = sorted(r[LQ] for r in runs if r.get(LQ) is not None and math.isfinite(r[LQ]))
+    if not v:
+        return None
+    m = len(v) // 2
+    return v[m] if len(v) % 2 else (v[m - 1] + v[m]) / 2
+
+
+def _qualifies(runs):
+    """phi0 saturated less than 1 % of the steady state in every run (a run without the number does not)."""
+    return all(r.get(SAT) is not None and r[SAT] < 0.01 for r in runs)
+
+
+def _succeeds(r):
+    """Completed, and |e| < 5 cm from t <= 100 s (suite.SUCCESS_TIME) on."""
+    return r["status"] == "completed" and r["time_to_5cm"] is not None and r["time_to_5cm"] <= 100.0
+
+
+def oracle_targets(records):
+    """{target: (met, facts)} by the criteria of targets.py's docstring, from the run records by loops
+    (nothing of cells.py or targets.py). ``facts``: what the measured words must name."""
+    g = _groups(records)
+    out = {}
+    for path in ("circle", "sine"):
+        laws = {law: runs for (law, p, c), runs in g.items() if p == path and c == "nominal"}
+        if not laws:
+            out[path] = (None, {})
+            continue
+        medians = {law: _median_of(runs) for law, runs in laws.items() if _median_of(runs) is not None}
+        good = {law: m for law, m in medians.items() if _qualifies(laws[law])}
+        facts = {"medians": medians, "qualifies": {law: _qualifies(laws[law]) for law in medians}}
+        if good:
+            best = min(good.values())
+            facts["best"] = ({law for law, m in good.items() if m == best}, best)
+        if medians:
+            low = min(medians.values())
+            facts["lowest"] = {law for law, m in medians.items() if m == low}
+        out[path] = (bool(good) and min(good.values()) <= 0.01, facts)
+    ilos, los = g.get(("ilos-pd", "straight", "incline")), g.get(("lookahead-pd", "straight", "incline"))
+    if ilos is None or los is None:
+        out["incline"] = (None, {})
+    else:
+        mi, ml = _median_of(ilos), _median_of(los)
+        out["incline"] = (mi is not None and ml is not None and mi <= 0.005 and _qualifies(ilos) and ml >= 0.02,
+                          {"ilos-pd": mi, "lookahead-pd": ml})
+    theorem = {p: g.get(("cascaded-theorem", p, "nominal")) for p in ("straight", "slope")}
+    facts = {p: (sum(map(_succeeds, runs)) / len(runs), _median_of(runs)) for p, runs in theorem.items()
+             if runs is not None}
+    if any(runs is None for runs in theorem.values()):
+        out["cascaded"] = (None, facts)
+    else:
+        out["cascaded"] = (all(all(map(_succeeds, runs)) and _median_of(runs) is not None and _median_of(runs) < 0.01
+                               and _qualifies(runs) for runs in theorem.values()), facts)
+    return out
+
+
+_MM = r"(—|[0-9.e+-]+ mm)"
+
+
+def _mm_of(word):
+    return None if word == "—" else float(word[:-3]) / 1000
+
+
+def _close(word, value):
+    """A measured number in mm, 3 significant digits, is ``value`` [m] (None: —)."""
+    got = _mm_of(word)
+    return value is None if got is None else value is not None and got == pytest.approx(value, rel=5e-3, abs=1e-9)
+
+
+def check_words(got, want):
+    """The measured words name what the oracle found: the best qualifying law and its median in mm (or
+    that none qualifies), the lower median of a law that does not qualify, the incline's two medians,
+    the cascaded law's share of successful runs and median per path."""
+    for path in ("circle", "sine"):
+        words, (met, facts) = got[path]["measured"], want[path]
+        if met is None:
+            assert words == "not run"
+            continue
+        assert {law: v["median"] for law, v in got[path]["values"].items()} == pytest.approx(facts["medians"])
+        assert {law: v["saturation_ok"] for law, v in got[path]["values"].items()} == facts["qualifies"]
+        if "best" in facts:
+            m = re.match(r"best qualifying: (\S+), median " + _MM, words)
+            assert m and m[1] in facts["best"][0] and _close(m[2], facts["best"][1]), words
+        else:
+            assert words.startswith("no law qualifies"), words
+        lowest = facts.get("lowest", set())
+        if lowest and not any(facts["qualifies"][law] for law in lowest):
+            m = re.search(r"(\S+) keeps " + _MM + r" but does not qualify "
+                          r"\(φ0 saturat(ed up to .* of the steady state|ion n/a)\)", words)
+            assert m and m[1] in lowest and _close(m[2], facts["medians"][m[1]]), words
+        elif lowest and all(facts["qualifies"][law] for law in lowest):
+            assert "does not qualify" not in words, words
+    met, facts = want["incline"]
+    words = got["incline"]["measured"]
+    if met is None:
+        assert words == "not run"
+    else:
+        m = re.fullmatch(r"ilos-pd median " + _MM + r" \((φ0 saturated up to .* of the steady state|φ0 saturation "
+                         r"n/a)\), lookahead-pd median " + _MM, words)
+        assert m and _close(m[1], facts["ilos-pd"]) and _close(m[3], facts["lookahead-pd"]), words
+    met, facts = want["cascaded"]
+    words = got["cascaded"]["measured"]
+    if not facts:
+        assert words == "not run"
+    for path, (share, median) in facts.items():
+        m = re.search(path + r": (\d+) % of runs succeed, median t\(\|e\| < 5 cm\) (—|\S+ s), median " + _MM, words)
+        assert m and abs(int(m[1]) - 100 * share) <= 0.5 and _close(m[3], median), words
+
+
+dyadic = st.integers(0, 200).map(lambda k: k / 4096)       # medians of two of them are exact in floats
+
+
 @st.composite
-def records(draw):
-    laws = ["lookahead-pd", "ilos-pd", "cascaded", "los-pd"]
+def run_records(draw):
+    """Seeded run records of laws x paths x cases, as the runner writes them (the keys cells.py reads),
+    some cells missing, medians of 1 to 4 runs around each threshold, the phi0 saturation share around 1 %
+    per run (and the torque's, another axis, drawn independently of it)."""
+    laws = ["lookahead-pd", "ilos-pd", "cascaded", "cascaded-theorem", "los-pd"]
     out = []
     for path in ("circle", "sine", "straight", "slope"):
         for case in ("nominal", "incline"):
             for law in laws:
-                if draw(st.integers(0, 9)) == 0:       # some runs missing
+                if draw(st.integers(0, 6)) == 0:
                     continue
-                out.append({"path": path, "case": case, "law": law,
-                            "status": draw(st.sampled_from(["completed"] * 4 + ["diverged"])),
-                            LQ: draw(st.one_of(st.none(), st.sampled_from([0.004, 0.005, 0.0051, 0.01, 0.0101,
-                                                                           0.019, 0.02, 0.03]),
-                                               st.floats(0.0, 0.05))),
-                            "time_to_5cm": draw(st.one_of(st.none(), st.floats(0.0, 200.0),
-                                                          st.sampled_from([150.0, 149.999])))})
+                for seed in range(draw(st.integers(1, 4))):
+                    out.append({
+                        "law": law, "path": path, "case": case, "seed": seed,
+                        "status": draw(st.sampled_from(["completed"] * 6 + ["diverged", "stopped"])),
+                        "time_to_5cm": draw(st.one_of(st.none(), st.floats(0.0, 200.0),
+                                                      st.sampled_from([100.0, 100.0001, 99.999]))),
+                        LQ: draw(st.one_of(st.none(), dyadic, st.sampled_from([0.005, 0.01, 0.02]))),
+                        SAT: draw(st.sampled_from([None, 0.0, 0.004, 0.0099, 0.01, 0.02, 0.3])),
+                        "torque_saturated_fraction": draw(st.sampled_from([None, 0.0, 0.02, 0.5])),
+                        "initial_cross_track": draw(st.floats(-1.5, 1.5)), "progress": 10.0,
+                    })
     return out
 
 
 @SETTINGS
-@given(records())
+@given(run_records())
 def test_every_target_equals_its_oracle(recs):
-    got = evaluate_targets(recs, 200.0)
-    want = oracle_targets(recs, 200.0)
-    assert {k: v["met"] for k, v in got.items()} == want
+    """The cells built by cells.py from drawn records, the targets of those cells against the oracle of
+    the records; the quick version of the same cells judges nothing and says so."""
+    table = cells(recs, suite.SUCCESS_TIME)
+    got = evaluate_targets(table)
+    want = oracle_targets(recs)
+    assert set(got) == set(TARGET_NAMES)
+    assert {k: v["met"] for k, v in got.items()} == {k: v[0] for k, v in want.items()}
+    check_words(got, want)
+    quick = evaluate_targets(table, quick=True)
+    for k in TARGET_NAMES:
+        assert quick[k]["met"] is None
+        assert quick[k]["measured"] == "not judged (quick version: the numbers mean nothing): " + got[k]["measured"]
+        assert quick[k]["criterion"] == got[k]["criterion"]
 
 
-@pytest.mark.parametrize("ilos,los,met", [(0.004, 0.03, True), (0.004, 0.01, False), (0.006, 0.03, False),
-                                          (0.006, 0.01, False), (0.005, 0.02, True)])
-def test_the_incline_target_needs_both_conditions(ilos, los, met):
-    recs = [{"path": "straight", "case": "incline", "law": "ilos-pd", "status": "completed", LQ: ilos,
-             "time_to_5cm": 1.0},
-            {"path": "straight", "case": "incline", "law": "lookahead-pd", "status": "completed", LQ: los,
-             "time_to_5cm": 1.0}]
-    assert evaluate_targets(recs, 200.0)["incline"]["met"] is met
+# hand-made cells, with the structure cells.py gives them
+def hand_cell(law, path, case, median, saturation_ok=True, success_rate=1.0, sat_max=None, t5=30.0, runs=20):
+    def stat(v):
+        return {"median": v, "q25": v, "q75": v, "max": v, "n": 0 if v is None else runs}
+
+    st_ = {k: stat(None) for k in STAT_KEYS}
+    st_[LQ] = stat(median)
+    st_["time_to_5cm"] = stat(t5)
+    st_[SAT] = stat(sat_max if sat_max is not None else (0.0 if saturation_ok else 0.02))
+    return {"law": law, "path": path, "case": case, "runs": runs, "completed": runs, "success_rate": success_rate,
+            "reached": 1.0, "saturation_ok": saturation_ok, "initial_cross_track": stat(1.0), "stats": st_}
+
+
+def test_a_hand_cell_has_the_structure_of_cells():
+    rec = {"law": "x", "path": "circle", "case": "nominal", "status": "completed", "time_to_5cm": 3.0, LQ: 0.004,
+           SAT: 0.0, "initial_cross_track": 1.0}
+    built = cells([rec], suite.SUCCESS_TIME)[0]
+    mine = hand_cell("x", "circle", "nominal", 0.004)
+    assert set(built) == set(mine) and set(built["stats"]) == set(mine["stats"])
+    assert all(set(built["stats"][k]) == set(mine["stats"][k]) for k in built["stats"])
+
+
+def _met(table, target):
+    return evaluate_targets(table)[target]["met"]
+
+
+@pytest.mark.parametrize("path", ["circle", "sine"])
+@pytest.mark.parametrize("cells_,met", [
+    ([("a", 0.01, True)], True), ([("a", 0.0101, True)], False),                    # <= 1 cm
+    ([("a", 0.004, False), ("b", 0.012, True)], False),                               # the best does not qualify
+    ([("a", 0.004, False), ("b", 0.009, True)], True),
+    ([("a", 0.004, False)], False),                                                   # none qualifies
+    ([("a", 0.02, True), ("b", 0.009, True)], True),                                  # the best, not the first
+    ([("a", None, True)], False),                                                     # ran, no median
+])
+def test_the_path_targets_take_the_best_qualifying_law(path, cells_, met):
+    table = [hand_cell(law, path, "nominal", m, ok) for law, m, ok in cells_]
+    table += [hand_cell("z", path, "incline", 0.001), hand_cell("z", "straight" if path == "circle" else "circle",
+                                                                "nominal", 0.001)]   # other cells: ignored
+    assert _met(table, path) is met
+    other = "sine" if path == "circle" else "circle"
+    assert evaluate_targets([c for c in table if c["path"] != other])[other]["met"] is None
+
+
+def test_a_path_target_names_the_law_that_does_not_qualify():
+    table = [hand_cell("calm", "sine", "nominal", 0.009), hand_cell("fast", "sine", "nominal", 0.004, False)]
+    got = evaluate_targets(table)["sine"]
+    assert got["met"] is True
+    assert got["measured"] == ("best qualifying: calm, median 9 mm; fast keeps 4 mm but does not qualify "
+                               "(φ0 saturated up to 2 % of the steady state)")
+    assert got["values"] == {"calm": {"median": 0.009, "saturation_ok": True},
+                             "fast": {"median": 0.004, "saturation_ok": False}}
+
+
+@pytest.mark.parametrize("sats,ok", [
+    ([0.0, 0.0, 0.02], False),       # median share 0, one run 2 %: every run must stay below 1 %
+    ([0.0099, 0.0, 0.0], True), ([0.01, 0.0, 0.0], False),      # strictly below 1 %
+    ([None, 0.0, 0.0], False),       # a run without the number does not qualify
+])
+def test_qualifying_is_phi0_saturation_below_1_percent_in_every_run(sats, ok):
+    """Through cells.py from records: the phi0 share of every run counts, not its median and not the
+    torque's share (0.5 in every run here, which must not matter)."""
+    recs = [{"law": "a", "path": "circle", "case": "nominal", "status": "completed", "time_to_5cm": 3.0, LQ: 0.004,
+             SAT: s, "torque_saturated_fraction": 0.5, "initial_cross_track": 1.0} for s in sats]
+    table = cells(recs, suite.SUCCESS_TIME)
+    assert table[0]["saturation_ok"] is ok
+    assert _met(table, "circle") is ok
+
+
+@pytest.mark.parametrize("ilos,ilos_ok,los,los_ok,met", [
+    (0.004, True, 0.03, True, True), (0.004, True, 0.01, True, False), (0.006, True, 0.03, True, False),
+    (0.006, True, 0.01, True, False), (0.005, True, 0.02, True, True),
+    (0.004, False, 0.03, True, False),                  # ilos-pd must qualify
+    (0.004, True, 0.03, False, True),                   # lookahead-pd need not
+    (None, True, 0.03, True, False), (0.004, True, None, True, False),       # ran, no median
+])
+def test_the_incline_target_needs_both_conditions(ilos, ilos_ok, los, los_ok, met):
+    table = [hand_cell("ilos-pd", "straight", "incline", ilos, ilos_ok),
+             hand_cell("lookahead-pd", "straight", "incline", los, los_ok),
+             hand_cell("ilos-pd", "straight", "nominal", 0.5), hand_cell("lookahead-pd", "slope", "incline", 0.001)]
+    assert _met(table, "incline") is met
+    assert _met(table[:1] + table[2:], "incline") is None and _met(table[1:], "incline") is None
+
+
+def _theorem(path, **change):
+    kw = {"median": 0.005, "success_rate": 1.0, "saturation_ok": True}
+    kw.update(change)
+    return hand_cell("cascaded-theorem", path, "nominal", **kw)
+
+
+@pytest.mark.parametrize("change,met", [
+    ({}, True), ({"success_rate": 0.95}, False), ({"median": 0.01}, False), ({"median": 0.0099}, True),
+    ({"saturation_ok": False}, False), ({"median": None, "success_rate": 0.0}, False)])
+def test_the_cascaded_target_needs_every_condition_on_both_paths(change, met):
+    """Each condition of the cascaded target flipped on one path (the other passing), by hand: every run
+    succeeds, a strict 1 cm, it qualifies; the law outside the hypothesis (``cascaded``) and other cases
+    do not count."""
+    for path in ("straight", "slope"):
+        other = "slope" if path == "straight" else "straight"
+        distractors = [hand_cell("cascaded", p, "nominal", 0.5, False, 0.0) for p in ("straight", "slope")]
+        distractors += [hand_cell("cascaded-theorem", p, "incline", 0.5, False, 0.0) for p in ("straight", "slope")]
+        assert _met([_theorem(path, **change), _theorem(other)] + distractors, "cascaded") is met, (path, change)
+    assert _met([_theorem("straight")], "cascaded") is None                         # slope not run
+    assert _met([_theorem("straight", success_rate=0.0)], "cascaded") is None       # ... whatever straight did
+    assert _met([hand_cell("cascaded", p, "nominal", 0.001) for p in ("straight", "slope")], "cascaded") is None
+
+
+@pytest.mark.parametrize("status,t5,ok", [("completed", 100.0, True), ("completed", 100.0001, False),
+                                          ("completed", None, False), ("diverged", 10.0, False),
+                                          ("stopped", 10.0, False)])
+def test_a_cascaded_run_succeeds_when_completed_within_100_s(status, t5, ok):
+    """Through cells.py from records: one of three runs on the slope changed."""
+    def rec(path, seed, **change):
+        r = {"law": "cascaded-theorem", "path": path, "case": "nominal", "seed": seed,
+             "status": "".join(["comp", "leted"]), "time_to_5cm": 30.0, LQ: 0.004, SAT: 0.0,   # not interned
+             "initial_cross_track": 1.0}
+        r.update(change)
+        return r
+    recs = [rec(p, k) for p in ("straight", "slope") for k in range(3)]
+    recs[3].update(status=status, time_to_5cm=t5)
+    assert _met(cells(recs, suite.SUCCESS_TIME), "cascaded") is ok
+
+
+def test_the_measured_words_are_in_millimetres():
+    table = [hand_cell("x", "circle", "nominal", 0.0042),
+             hand_cell("ilos-pd", "straight", "incline", 0.003),
+             hand_cell("lookahead-pd", "straight", "incline", 0.025),
+             hand_cell("cascaded-theorem", "straight", "nominal", 0.0071),
+             hand_cell("cascaded", "straight", "nominal", 0.04, success_rate=0.5),
+             hand_cell("cascaded-theorem", "slope", "nominal", 0.005, t5=None)]
+    got = evaluate_targets(table)
+    assert got["circle"]["measured"] == "best qualifying: x, median 4.2 mm"
+    assert got["incline"]["measured"] == ("ilos-pd median 3 mm (φ0 saturated up to 0 % of the steady state), "
+                                          "lookahead-pd median 25 mm")
+    assert got["cascaded"]["measured"] == (
+        "straight: 100 % of runs succeed, median t(|e| < 5 cm) 30 s, median 7.1 mm (cascaded at Δ = 0.25 m, "
+        "outside the hypothesis: 50 %, median 40 mm); slope: 100 % of runs succeed, median t(|e| < 5 cm) —, "
+        "median 5 mm")
+    assert got["sine"] == {"criterion": TARGETS["sine"], "measured": "not run", "values": {}, "met": None}
+
+
+def test_nothing_run_is_not_judged():
+    got = evaluate_targets([])
+    assert {k: (v["met"], v["measured"]) for k, v in got.items()} == {k: (None, "not run") for k in TARGET_NAMES}
 
 
 @pytest.mark.parametrize("path", ["straight", "slope", "circle", "sine", "waypoints"])
@@ -279,27 +609,6 @@ def test_the_benchmarks_incline_is_downhill_to_the_right_of_the_path(path):
     right = np.array([u[1], -u[0]])
     assert moved @ right > 1e-4 and abs(moved @ u) < 0.05 * (moved @ right)
     assert traj.cross_track[-1] < 0
-
-
-def _cascaded(path, **change):
-    r = {"path": path, "case": "nominal", "law": "cascaded", "status": "".join(["comp", "leted"]),  # not interned
-         LQ: 0.005, "time_to_5cm": 100.0}
-    r.update(change)
-    return r
-
-
-@pytest.mark.parametrize("change,met", [
-    ({}, True),
-    ({"status": "diverged"}, False), ({"status": "stopped"}, False),       # sorts after "completed" too
-    ({"time_to_5cm": 150.0}, False), ({"time_to_5cm": 149.9}, True), ({"time_to_5cm": None}, False),
-    ({LQ: 0.01}, False), ({LQ: 0.0099}, True), ({LQ: None}, False)])
-def test_the_cascaded_target_needs_every_condition_on_both_paths(change, met):
-    """Each condition of the cascaded target flipped on one path (the other passing), by hand: a strict
-    time before the last quarter (150 s of 200), a strict 1 cm, a completed run."""
-    for path in ("straight", "slope"):
-        recs = [_cascaded(path, **change), _cascaded("slope" if path == "straight" else "straight")]
-        assert evaluate_targets(recs, 200.0)["cascaded"]["met"] is met, (path, change)
-    assert evaluate_targets([_cascaded("straight")], 200.0)["cascaded"]["met"] is None     # slope not run
 
 
 def test_the_offset_turn_of_a_trace_is_its_turn_rate_and_speed_after_the_skip():
@@ -335,36 +644,34 @@ def test_the_diagnostic_runs_are_the_stated_ones():
     assert sens == [(d, kk, 200.0) for d, kk in SENSITIVITY] and not any(kind == "sensitivity" for _, kind, _ in quick)
     gait_mean = [k for _, kind, k in full if kind == "gait_mean"]
     assert len(gait_mean) == 1 and gait_mean[0]["heading.cancel_gait_mean"] is True and gait_mean[0]["duration"] == 200.0
+    plain = [k for _, kind, k in full if kind == "plain"]
+    assert len(plain) == 1 and plain[0]["heading.cancel_gait_mean"] is False and plain[0]["duration"] == 200.0
+    assert {k: v for k, v in plain[0].items() if k != "heading.cancel_gait_mean"} == \
+        {k: v for k, v in gait_mean[0].items() if k != "heading.cancel_gait_mean"}     # the one difference
+    assert all(len({i for i, _, _ in runs}) == len(runs) for runs in (quick, full))    # the ids name one run
 
 
-def test_the_sensitivity_runs_are_the_benchmark_reports_grid_of_cascaded_ilos():
+def test_the_sensitivity_runs_are_a_grid_of_cascaded_ilos_around_its_defaults():
     """The diagnostic gain runs are the law ``cascaded-ilos`` of the suite (its keys, feed-forward on) on
-    the sine for 200 s, with the (Delta, k_theta) rows of the committed report's gains table (the default
-    row, 0.25 m and 60, is the suite's own run)."""
-    import re
-    from pathlib import Path
-
-    from snake_mj.benchmark.targets import diagnostic_runs
+    the sine for 200 s from the paper's start (no start keys), each (Delta, k_theta) of SENSITIVITY once,
+    which take effect in the scenario, the parts' defaults (the report's "defaults were chosen") among
+    them."""
+    from snake_mj.benchmark.targets import SENSITIVITY, diagnostic_runs
+    from snake_mj.scenario import Scenario
 
     law_keys = next(x for x in suite.LAWS if x.name == "cascaded-ilos").keys
-    text = (Path(__file__).resolve().parent.parent / "docs" / "benchmark.md").read_text(encoding="utf-8")
-    rows = {(float(d), float(k)) for d, k in re.findall(r"^\| ([\d.]+) \| (\d+)(?: \(default\))? \| ", text, re.M)}
     runs = [k for _, kind, k in diagnostic_runs(False) if kind == "sensitivity"]
-    assert {(k["guidance.distance"], k["heading.k_theta"]) for k in runs} | {(0.25, 60.0)} == rows
+    assert [(k["guidance.distance"], k["heading.k_theta"]) for k in runs] == list(SENSITIVITY)
+    assert len(set(SENSITIVITY)) == len(SENSITIVITY)
+    default = Scenario.from_dict(dict(law_keys))
+    assert (default.guidance.distance, default.heading.k_theta) in SENSITIVITY
     for k in runs:
         assert {key: k[key] for key in law_keys} == law_keys and k["path"] == "sine" and k["duration"] == 200.0
-
-
-def test_the_measured_words_are_in_millimetres():
-    recs = [{"path": "circle", "case": "nominal", "law": "x", "status": "completed", LQ: 0.0042, "time_to_5cm": 1.0},
-            {"path": "straight", "case": "incline", "law": "ilos-pd", "status": "completed", LQ: 0.003,
-             "time_to_5cm": 1.0},
-            {"path": "straight", "case": "incline", "law": "lookahead-pd", "status": "completed", LQ: 0.025,
-             "time_to_5cm": 1.0}, _cascaded("straight", **{LQ: 0.0071}), _cascaded("slope")]
-    got = evaluate_targets(recs, 200.0)
-    assert got["circle"]["measured"] == "best: x, 4.2 mm"
-    assert got["incline"]["measured"] == "ilos-pd 3 mm, lookahead-pd 25 mm"
-    assert "straight: |e| < 5 cm from t = 100 s, mean 7.1 mm" in got["cascaded"]["measured"]
+        assert not any(key.startswith("initial_") or key == "gait.phase" for key in k)
+        sc = Scenario.from_dict(k)
+        assert (sc.guidance.distance, sc.heading.k_theta) == (k["guidance.distance"], k["heading.k_theta"])
+        assert type(sc.guidance) is type(default.guidance) and type(sc.heading) is type(default.heading)
+        assert sc.guidance.feedforward is True
 
 
 def test_the_offset_turn_skips_the_first_20_s_by_default():

@@ -14,6 +14,9 @@ where phi0 was saturated less than 1 % of the steady-state time in every run of 
   the median is below 1 cm, and it qualifies. This is the verdict that tests the theorem; the same
   numbers of ``cascaded`` (Delta = 0.25 m, outside the hypothesis) are given beside it.
 
+A target is not run (``met`` None) only where its cells are missing; a cell whose runs gave no
+last-quarter |e| at all (every one failed before it) counts as run and not met.
+
 In the quick version (a few seconds per run) the targets are not judged: ``met`` is None and the
 measured text says so.
 
@@ -67,12 +70,13 @@ def evaluate_targets(table: list[dict], quick: bool = False) -> dict:
     quick version)}} from the cells ``table``."""
     out = {}
     for path in ("circle", "sine"):
-        rows = [c for c in table if c["path"] == path and c["case"] == "nominal" and _median(c) is not None]
-        if not rows:
+        ran = [c for c in table if c["path"] == path and c["case"] == "nominal"]
+        if not ran:
             out[path] = {"criterion": TARGETS[path], "measured": "not run", "values": {}, "met": None}
             continue
+        rows = [c for c in ran if _median(c) is not None]
         ok = [c for c in rows if c["saturation_ok"]]
-        best_all = min(rows, key=_median)
+        best_all = min(rows, key=_median) if rows else None
         words = []
         met = None
         if ok:
@@ -82,32 +86,33 @@ def evaluate_targets(table: list[dict], quick: bool = False) -> dict:
         else:
             words.append("no law qualifies")
             met = False
-        if not best_all["saturation_ok"]:
+        if best_all is not None and not best_all["saturation_ok"]:
             words.append(f"{best_all['law']} keeps {_mm(_median(best_all))} but does not qualify ({_sat(best_all)})")
         out[path] = {"criterion": TARGETS[path], "measured": "; ".join(words),
                      "values": {c["law"]: {"median": _median(c), "saturation_ok": c["saturation_ok"]} for c in rows},
                      "met": met}
     ilos = find_cell(table, "ilos-pd", "straight", "incline")
     los = find_cell(table, "lookahead-pd", "straight", "incline")
-    if _median(ilos) is None or _median(los) is None:
+    if ilos is None or los is None:
         out["incline"] = {"criterion": TARGETS["incline"], "measured": "not run", "values": {}, "met": None}
     else:
         out["incline"] = {"criterion": TARGETS["incline"],
                           "measured": f"ilos-pd median {_mm(_median(ilos))} ({_sat(ilos)}), lookahead-pd median "
                                       f"{_mm(_median(los))}",
                           "values": {"ilos-pd": _median(ilos), "lookahead-pd": _median(los)},
-                          "met": bool(_median(ilos) <= 0.005 and ilos["saturation_ok"] and _median(los) >= 0.02)}
+                          "met": bool(_median(ilos) is not None and _median(los) is not None
+                                      and _median(ilos) <= 0.005 and ilos["saturation_ok"] and _median(los) >= 0.02)}
     parts, met, values = [], True, {}
     for path in ("straight", "slope"):
         c = find_cell(table, "cascaded-theorem", path, "nominal")
-        if c is None or _median(c) is None:
+        if c is None:
             met = None
             continue
         t5 = c["stats"]["time_to_5cm"]["median"]
         values[path] = {"success_rate": c["success_rate"], "median": _median(c), "time_to_5cm_median": t5}
         parts.append(f"{path}: {100 * c['success_rate']:.0f} % of runs succeed, median t(|e| < 5 cm) "
                      + ("—" if t5 is None else f"{t5:.3g} s") + f", median {_mm(_median(c))}")
-        ok = c["success_rate"] == 1.0 and _median(c) < 0.01 and c["saturation_ok"]
+        ok = c["success_rate"] == 1.0 and _median(c) is not None and _median(c) < 0.01 and c["saturation_ok"]
         met = met and ok if met is not None else None
         outside = find_cell(table, "cascaded", path, "nominal")
         if outside is not None and _median(outside) is not None:
