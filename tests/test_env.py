@@ -36,6 +36,9 @@ def rollout(env, seed, actions, options=None):
     return np.array(out), np.array(rewards), infos
 
 
+# the observation is unbounded by design (a cross-track error, rates: docs/learning.md), which the checker
+# only warns about
+@pytest.mark.filterwarnings("ignore:.*Box observation space (minimum|maximum) value is")
 def test_the_registered_env_passes_gymnasiums_checker():
     from gymnasium.utils.env_checker import check_env
 

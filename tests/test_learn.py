@@ -11,11 +11,16 @@ import sys
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.rl   # the [rl] extra: skipped without torch and stable-baselines3
+try:
+    import gymnasium  # noqa: F401
+    import stable_baselines3 as sb3
+    import torch
+except ImportError:   # the tests are marked rl: deselected by default, and skipped only where selected
+    torch = sb3 = None
 
-pytest.importorskip("gymnasium")
-torch = pytest.importorskip("torch")
-sb3 = pytest.importorskip("stable_baselines3")
+# the [rl] extra: left out of the default run (marker rl); skipped without torch and stable-baselines3
+pytestmark = [pytest.mark.rl, pytest.mark.skipif(torch is None, reason="needs the rl extra (torch, "
+                                                 "stable-baselines3): pip install '.[rl]'")]
 
 from snake_mj.controllers.policy import load_policy, observation_size  # noqa: E402
 

@@ -136,6 +136,8 @@ def test_a_row_holds_the_numbers_of_the_cli_summary(tmp_path):
     assert row["alpha"] == 0.4 and row["status"] == "completed"
 
 
+# building the cascaded law's C form with zeta_f = 1e308 overflows (inf * 0) before the configuration refuses it
+@pytest.mark.filterwarnings("ignore:invalid value encountered in multiply:RuntimeWarning")
 def test_a_run_that_faults_or_raises_is_a_row():
     # MuJoCo's actuators model only viscous friction: with Coulomb friction the scenario refuses the run
     # when the spec is planned (issue 19, point 3), before anything runs
