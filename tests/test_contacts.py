@@ -124,6 +124,10 @@ def test_contact_points_lie_on_the_obstacle_they_name():
 
 
 def test_native_and_python_loops_record_the_same_contacts():
+    from snake_mj import native
+
+    if not native.available():
+        pytest.skip("needs the native library (the C loop's contacts)")
     ob = Obstacles(lattices=[HEX], contact=Contact(mu=0.3))
     st = clear_start(ob)
     runs = [Simulation(P10, GaitController(Serpenoid()), obstacles=ob, initial=st, controller_backend=be)
