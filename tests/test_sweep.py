@@ -49,7 +49,7 @@ def test_a_run_that_stops_early_is_a_result():
     assert runs[0].status == "controller_fault" and runs[1].completed
 
 
-@pytest.mark.skipif(not native.available(), reason="the C configuration is what refuses the value")
+@pytest.mark.skipif(not native.available(), reason="needs the native library: the C configuration is what refuses the value")
 def test_a_run_that_raises_keeps_the_others():
     # the C form's configuration refuses the filter of zeta_f = 1e308 when the run starts (the scenario's
     # own checks accept it; the command line's preflight refuses it before the outputs)
